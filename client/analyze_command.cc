@@ -308,7 +308,8 @@ absl::Status WritePlot(const Inputs& in, const AnalyzeFlags& f) {
 // ---------------------------------------------------------------------------------------------
 // Output
 
-nlohmann::json OrNull(const std::optional<ModelErrorStats>& m, double ModelErrorStats::*field) {
+template <typename Stats, typename Field>
+nlohmann::json OrNull(const std::optional<Stats>& m, Field Stats::*field) {
   return m.has_value() ? nlohmann::json((*m).*field) : nlohmann::json(nullptr);
 }
 
@@ -345,6 +346,8 @@ nlohmann::json ReportJson(const AnalysisReport& r, const Inputs& in, const Analy
     j["states_beyond_dis_m"] = nullptr;
   }
   j["dis_m"] = f.dis_m;
+  j["diversity"] = OrNull(r.diversity, &DiversityStats::mean_pairwise_distance);
+  j["diversity_pairs"] = OrNull(r.diversity, &DiversityStats::pairs);
   j["trajectories"] = r.trajectories;
   j["mean_length"] = r.mean_length;
   j["length_histogram"] = r.length_histogram;
@@ -391,6 +394,14 @@ void PrintReport(const AnalysisReport& r, const Inputs& in, const AnalyzeFlags& 
                 100 * t.states_beyond_dis_m, static_cast<long long>(t.states));
   } else {
     std::printf("transition types: skipped\n");
+  }
+  if (r.diversity.has_value()) {
+    std::printf("diversity (one initial state's trajectories): mean pairwise distance %.4f "
+                "(normalised RMS, %lld pairs in %lld groups)\n",
+                r.diversity->mean_pairwise_distance, static_cast<long long>(r.diversity->pairs),
+                static_cast<long long>(r.diversity->groups));
+  } else {
+    std::printf("diversity: skipped (no two trajectories share an initial state)\n");
   }
   std::printf("trajectory lengths: mean %.2f over %lld trajectories\n", r.mean_length,
               static_cast<long long>(r.trajectories));

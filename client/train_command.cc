@@ -33,6 +33,7 @@ struct TrainFlags {
   int64_t horizon = 32;
   int64_t width = 1024;
   int64_t depth = 6;
+  int64_t embed_dim = 0;
   int64_t steps = 100000;
   int64_t batch = 0;
   double lr = 3e-4;
@@ -49,6 +50,9 @@ absl::Status ValidateFlags(const TrainFlags& f) {
   if (f.out.empty()) return UsageError("--out", "an output directory is required");
   if (f.width < 1) return UsageError("--width", absl::StrCat("must be >= 1, got ", f.width));
   if (f.depth < 0) return UsageError("--depth", absl::StrCat("must be >= 0, got ", f.depth));
+  if (f.embed_dim < 0) {
+    return UsageError("--embed-dim", absl::StrCat("must be >= 1 (or 0 = automatic), got ", f.embed_dim));
+  }
   if (f.steps < 1) return UsageError("--steps", absl::StrCat("must be >= 1, got ", f.steps));
   if (f.batch < 0) return UsageError("--batch", absl::StrCat("must be >= 1, got ", f.batch));
   if (!(f.lr > 0)) return UsageError("--lr", absl::StrCat("must be > 0, got ", f.lr));
@@ -119,6 +123,9 @@ int RunTrain(const TrainFlags& f) {
   options.horizon = horizon;
   options.net.width = f.width;
   options.net.depth = f.depth;
+  options.net.time_dim = f.embed_dim > 0 ? f.embed_dim
+                                         : DefaultTimeDim({*direction, dataset->obs_dim(),
+                                                           dataset->action_dim(), horizon});
   options.edm.sampling_steps = f.sampling_steps;
   options.steps = f.steps;
   options.batch = f.batch;
@@ -130,13 +137,14 @@ int RunTrain(const TrainFlags& f) {
     bar.Update(step, absl::StrFormat("loss %.4f", loss));
   };
 
-  std::printf("training %s on %s: %lld windows, %s, horizon %lld, width %lld, depth %lld, %lld steps; %s\n",
+  std::printf("training %s on %s: %lld windows, %s, horizon %lld, width %lld, depth %lld, embed "
+              "%lld, %lld steps; %s\n",
               DirectionName(*direction).c_str(), f.data.c_str(),
               static_cast<long long>(windows->size()),
               options.env_name.empty() ? "env unknown" : options.env_name.c_str(),
               static_cast<long long>(horizon), static_cast<long long>(f.width),
-              static_cast<long long>(f.depth), static_cast<long long>(f.steps),
-              BlasDescription().c_str());
+              static_cast<long long>(f.depth), static_cast<long long>(options.net.time_dim),
+              static_cast<long long>(f.steps), BlasDescription().c_str());
   std::fflush(stdout);
   g_stop_requested.store(false);
   auto previous = std::signal(SIGINT, HandleInterrupt);
@@ -192,6 +200,10 @@ void RegisterTrainCommand(CLI::App& app, int* exit_code) {
   train->add_option("--horizon", f->horizon, "Window length L (L + 1 steps)")->default_val(32);
   train->add_option("--width", f->width, "Denoiser width W")->default_val(1024);
   train->add_option("--depth", f->depth, "Residual blocks")->default_val(6);
+  train->add_option("--embed-dim", f->embed_dim,
+                    "Width of the input projection and time embedding (0 = SynthER's 128, or the "
+                    "input width rounded up to 128 when wider)")
+      ->default_val(0);
   train->add_option("--steps", f->steps, "Optimiser steps")->default_val(100000);
   train->add_option("--batch", f->batch,
                     "Batch size (default 256, or 1024 for >= 800k windows)");

@@ -1,5 +1,6 @@
 #include "common/diffusion_config.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
@@ -22,7 +23,16 @@ absl::Status Positive(const char* field, double value) {
   return absl::OkStatus();
 }
 
+constexpr int64_t kMaxTimeDim = 4096;
+
 }  // namespace
+
+int64_t DefaultTimeDim(const WindowLayout& layout) {
+  constexpr int64_t kSynthErTimeDim = 128;
+  const int64_t input = layout.sample_dim() + layout.cond_dim();
+  const int64_t rounded = (input + kSynthErTimeDim - 1) / kSynthErTimeDim * kSynthErTimeDim;
+  return std::clamp(rounded, kSynthErTimeDim, kMaxTimeDim);
+}
 
 absl::Status ValidateModelSpec(const ModelSpec& spec) {
   for (auto [field, value, minimum] :
@@ -38,7 +48,7 @@ absl::Status ValidateModelSpec(const ModelSpec& spec) {
   // Upper bounds keep a corrupt or hostile manifest from asking for absurd allocations.
   for (auto [field, value, maximum] : {std::tuple{"width", spec.net.width, int64_t{16384}},
                                        std::tuple{"depth", spec.net.depth, int64_t{64}},
-                                       std::tuple{"time_dim", spec.net.time_dim, int64_t{4096}},
+                                       std::tuple{"time_dim", spec.net.time_dim, kMaxTimeDim},
                                        std::tuple{"fourier_dim", spec.net.fourier_dim, int64_t{1024}},
                                        std::tuple{"horizon", spec.layout.horizon, int64_t{4096}},
                                        std::tuple{"obs_dim", spec.layout.obs_dim, int64_t{4096}},

@@ -15,9 +15,19 @@ namespace rtdiff {
 struct DenoiserConfig {
   int64_t width = 1024;     // W; the paper uses 4096
   int64_t depth = 6;        // residual blocks
-  int64_t time_dim = 128;   // width of the input projection and the time embedding
+  // Width of the input projection and the time embedding. SynthER's 128; see DefaultTimeDim for
+  // why trajectory windows need more.
+  int64_t time_dim = 128;
   int64_t fourier_dim = 16; // random Fourier features (→ 17 with the raw c_noise)
 };
+
+// The time_dim `rtdiff train` uses unless told otherwise: SynthER's 128 when the denoiser's input
+// (sample_dim + cond_dim) fits in it, else the input width rounded up to a multiple of 128 (at
+// most 4096, ValidateModelSpec's bound).
+// Design §1.3 projects the input to 128 dims whatever its size; for a horizon-32 Maze2D window
+// (231 + 4 inputs) that bottleneck left the generated trajectories incoherent (consecutive
+// positions 25× further apart than in the data; docs/results.md), so rtdiff never narrows it.
+int64_t DefaultTimeDim(const WindowLayout& layout);
 
 // Karras et al. (2022) with SynthER's numbers.
 struct EdmConfig {

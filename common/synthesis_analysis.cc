@@ -4,8 +4,10 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <memory>
 #include <numeric>
+#include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "common/maze2d_env.h"
@@ -203,6 +205,41 @@ TransitionTypeStats TransitionTypes(const TransitionBatch& synthetic, const OodD
   return stats;
 }
 
+std::optional<DiversityStats> Diversity(const TransitionBatch& synthetic,
+                                        const std::vector<double>& scale) {
+  std::map<std::pair<int64_t, int64_t>, std::vector<const TrajectoryRecord*>> groups;
+  for (const TrajectoryRecord& t : synthetic.trajectories) {
+    if (t.length > 0) groups[{t.job, t.state_index}].push_back(&t);
+  }
+  const int64_t ds = synthetic.observations.cols;
+  DiversityStats stats;
+  double total = 0;
+  for (const auto& [key, members] : groups) {
+    int64_t group_pairs = 0;
+    for (size_t a = 0; a < members.size(); ++a) {
+      for (size_t b = a + 1; b < members.size(); ++b) {
+        const int64_t m = std::min(members[a]->length, members[b]->length);
+        double sum = 0;
+        for (int64_t t = 0; t < m; ++t) {
+          const float* x = synthetic.observations.row(members[a]->first_transition + t);
+          const float* y = synthetic.observations.row(members[b]->first_transition + t);
+          for (int64_t k = 0; k < ds; ++k) {
+            const double z = (static_cast<double>(x[k]) - y[k]) / scale[k];
+            sum += z * z;
+          }
+        }
+        total += std::sqrt(sum / static_cast<double>(m * ds));
+        ++group_pairs;
+      }
+    }
+    if (group_pairs > 0) ++stats.groups;
+    stats.pairs += group_pairs;
+  }
+  if (stats.pairs == 0) return std::nullopt;
+  stats.mean_pairwise_distance = total / static_cast<double>(stats.pairs);
+  return stats;
+}
+
 absl::Status CheckInputs(const Dataset& real, const TransitionBatch& synthetic,
                          const OodDetector* detector, const EnvSpec* env) {
   RTDIFF_RETURN_IF_ERROR(ValidateDataset(real, "dataset"));
@@ -319,15 +356,15 @@ absl::StatusOr<AnalysisReport> AnalyzeSynthesis(const Dataset& real,
   report.corr_similarity = report.corr_pairs == 0 ? std::numeric_limits<double>::quiet_NaN()
                                                   : similarity / report.corr_pairs;
 
+  const ColumnStats obs_stats = ComputeColumnStats(real.observations);
+  std::vector<double> scale;
+  for (double s : obs_stats.std) scale.push_back(s + kStdEpsilon);
   if (env != nullptr) {
     absl::StatusOr<std::unique_ptr<Maze2dEnv>> sim = Maze2dEnv::Create(*env);
     if (!sim.ok()) {
       return absl::InternalError(
           absl::StrCat("cannot build the ", env->name, " simulator: ", sim.status().message()));
     }
-    const ColumnStats stats = ComputeColumnStats(real.observations);
-    std::vector<double> scale;
-    for (double s : stats.std) scale.push_back(s + kStdEpsilon);
     const int64_t max_rows = options.max_model_error_transitions == 0
                                  ? std::numeric_limits<int64_t>::max()
                                  : options.max_model_error_transitions;
@@ -336,6 +373,8 @@ absl::StatusOr<AnalysisReport> AnalyzeSynthesis(const Dataset& real,
     report.real_model_error = ModelError(real_set, **sim, scale);
   }
   if (detector != nullptr) report.transition_types = TransitionTypes(synthetic, *detector, options);
+
+  report.diversity = Diversity(synthetic, scale);
 
   std::vector<int64_t> lengths;
   if (!synthetic.trajectories.empty()) {

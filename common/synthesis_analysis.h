@@ -29,6 +29,13 @@
 //                     being "from" and next_obs "to". states_beyond_dis_m is the share of trajectory
 //                     states (every transition's obs plus the next_obs of each trajectory's last
 //                     transition) with d > dis_m (1.5).
+//   diversity         how far apart the trajectories of one initial state are (the effect noise
+//                     control is for, design §1.6): trajectories sharing (job, state_index) are
+//                     the n noises of one s0; for two of them with m = the shorter kept length
+//                     ≥ 1, their distance is the RMS over their first m transitions' obs of the
+//                     normalised state difference, sqrt((1/(m·ds)) Σ_t Σ_k ((a_tk − b_tk)/σ_k)²)
+//                     (σ_k as for the model error). Reported as the mean over every such pair of
+//                     every group. Needs TrajectoryRecords; unset when no pair qualifies.
 //   lengths           the trajectory-length histogram (count of trajectories per length 0..max,
 //                     from the batch's TrajectoryRecords, zero-length trajectories included) and
 //                     the mean length.
@@ -94,6 +101,13 @@ struct TransitionTypeStats {
   double states_beyond_dis_m = 0;   // fraction of them with d > dis_m
 };
 
+// Mean pairwise distance between the trajectories of one initial state (see the top of this file).
+struct DiversityStats {
+  int64_t groups = 0;  // initial states with at least one qualifying pair
+  int64_t pairs = 0;   // pairs averaged over
+  double mean_pairwise_distance = 0;
+};
+
 struct AnalysisReport {
   int64_t synthetic_transitions = 0;
   int64_t real_transitions = 0;        // real transitions used (after subsampling)
@@ -111,6 +125,8 @@ struct AnalysisReport {
   std::optional<ModelErrorStats> real_model_error;  // the real transitions (baseline)
   // Set when a detector was given.
   std::optional<TransitionTypeStats> transition_types;
+
+  std::optional<DiversityStats> diversity;
 
   int64_t trajectories = 0;
   std::vector<int64_t> length_histogram;  // [max length + 1]: trajectories of each length

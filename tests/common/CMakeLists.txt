@@ -17,3 +17,4 @@ rtdiff_cc_test(NAME ood_detector_test SRCS ood_detector_test.cc DEPS rtdiff_ood 
 rtdiff_cc_test(NAME synthesis_analysis_test SRCS synthesis_analysis_test.cc DEPS rtdiff_analysis)
 rtdiff_cc_test(NAME danger_strip_env_test SRCS danger_strip_env_test.cc DEPS rtdiff_danger_strip)
 rtdiff_cc_test(NAME denoiser_test SRCS denoiser_test.cc DEPS rtdiff_diffusion)
+rtdiff_cc_test(NAME diffusion_config_test SRCS diffusion_config_test.cc DEPS rtdiff_windows)

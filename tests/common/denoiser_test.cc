@@ -11,14 +11,16 @@ namespace {
 
 struct Shape {
   int64_t width, depth, batch, sample_dim, cond_dim;
+  int64_t time_dim = 128;
 };
 
 class DenoiserTest : public ::testing::TestWithParam<Shape> {
  protected:
-  static DenoiserConfig Config(int64_t width, int64_t depth) {
+  static DenoiserConfig Config(int64_t width, int64_t depth, int64_t time_dim = 128) {
     DenoiserConfig config;
     config.width = width;
     config.depth = depth;
+    config.time_dim = time_dim;
     return config;
   }
 };
@@ -31,7 +33,7 @@ constexpr double kRelativeTolerance = 4e-6;
 
 TEST_P(DenoiserTest, ForwardInferenceMatchesForward) {
   const Shape s = GetParam();
-  Denoiser net(s.sample_dim, s.cond_dim, Config(s.width, s.depth), /*seed=*/7);
+  Denoiser net(s.sample_dim, s.cond_dim, Config(s.width, s.depth, s.time_dim), /*seed=*/7);
   at::Generator gen = at::detail::createCPUGenerator(11);
   const torch::Tensor x = torch::randn({s.batch, s.sample_dim}, gen);
   const torch::Tensor c_noise = torch::randn({s.batch}, gen);
@@ -62,6 +64,7 @@ INSTANTIATE_TEST_SUITE_P(Shapes, DenoiserTest,
                                            Shape{256, 3, 37, 231, 4},  // Maze2D dims, odd batch
                                            Shape{128, 1, 5, 12, 0},    // unconditional
                                            Shape{1024, 6, 256, 231, 4},  // the CPU default
+                                           Shape{512, 4, 19, 231, 4, 256},  // DefaultTimeDim
                                            Shape{32, 0, 1, 7, 0}));    // no blocks, one row
 
 TEST_F(DenoiserTest, MacsPerRowIsTheSumOverLinearShapesWhichMatchTheParameters) {

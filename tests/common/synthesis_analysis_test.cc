@@ -289,6 +289,48 @@ TEST_F(SynthesisAnalysisTest, LengthHistogramCountsEveryTrajectoryIncludingEmpty
   EXPECT_EQ(spans[2].end, 7);
 }
 
+TEST_F(SynthesisAnalysisTest, DiversityIsTheMeanPairwiseDistanceWithinEachInitialState) {
+  // Four trajectories: three share (job 0, state 5) — lengths 2, 3, 0 — and one is alone
+  // (job 1, state 5). Their obs are hand-set offsets of one dataset state along x only.
+  const double sx = ComputeColumnStats(umaze_->observations).std[0] + 1e-5;
+  TransitionBatch b;
+  b.observations = FloatMatrix(6, 4);
+  b.next_observations = FloatMatrix(6, 4);
+  b.actions = FloatMatrix(6, 2);
+  const std::vector<float> x = {0.0f, 0.0f, 0.3f, 0.5f, 0.7f, 9.0f};  // rows 0-1, 2-4, 5
+  for (int64_t r = 0; r < 6; ++r) {
+    std::copy_n(umaze_->observations.row(0), 4, b.observations.row(r));
+    b.observations.row(r)[0] += x[r];
+    std::copy_n(umaze_->observations.row(0), 4, b.next_observations.row(r));
+    b.rewards.push_back(0);
+    b.terminals.push_back(0);
+    b.timeouts.push_back(r == 1 || r == 4 || r == 5);
+  }
+  auto record = [](int64_t job, int64_t first, int64_t length) {
+    TrajectoryRecord t;
+    t.job = job;
+    t.state_index = 5;
+    t.first_transition = first;
+    t.length = length;
+    return t;
+  };
+  b.trajectories = {record(0, 0, 2), record(0, 2, 3), record(0, 5, 0), record(1, 5, 1)};
+  auto report = AnalyzeSynthesis(*umaze_, b, nullptr, nullptr, AnalysisOptions());
+  ASSERT_TRUE(report.ok()) << report.status();
+  ASSERT_TRUE(report->diversity.has_value());
+  // Only the first two qualify (the empty one has no common step; job 1's is alone): m = 2,
+  // differences 0.3 and 0.5 in x, none elsewhere.
+  EXPECT_EQ(report->diversity->pairs, 1);
+  EXPECT_EQ(report->diversity->groups, 1);
+  const double expected = std::sqrt(((0.3 / sx) * (0.3 / sx) + (0.5 / sx) * (0.5 / sx)) / 8.0);
+  EXPECT_NEAR(report->diversity->mean_pairwise_distance, expected, 1e-6);
+
+  b.trajectories[1].state_index = 6;  // no two trajectories share an initial state now
+  report = AnalyzeSynthesis(*umaze_, b, nullptr, nullptr, AnalysisOptions());
+  ASSERT_TRUE(report.ok()) << report.status();
+  EXPECT_FALSE(report->diversity.has_value());
+}
+
 TEST_F(SynthesisAnalysisTest, MismatchedDimsAndBadOptionsAreRefusedNamingThePart) {
   const TransitionBatch good = RealAsSynthetic(*umaze_);
   TransitionBatch narrow_obs = good;
