@@ -1,4 +1,6 @@
+add_subdirectory(support)
 add_subdirectory(common)
 add_subdirectory(client)
 add_subdirectory(worker)
 add_subdirectory(server)
+add_subdirectory(e2e)

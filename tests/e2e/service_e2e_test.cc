@@ -1,0 +1,504 @@
+// The service end to end with real processes on loopback: `rtdiff` makes a dataset and trains real
+// checkpoints, `rtdiff-coordinator` serves them, `rtdiff-worker` processes run the jobs, and the
+// client (the `rtdiff synthesize --server` CLI or the C++ SynthesisClient in this process) checks
+// what comes back against local synthesis. Every wait is bounded; every process is killed by its
+// ChildProcess destructor if a test fails half-way.
+//
+// Two checkpoints, both made by `rtdiff train` on a 20k-step maze2d-umaze dataset:
+//   maze  width 64, depth 1, 300 steps, with its real OOD detector: fast jobs.
+//   slow  width 1024, depth 6, 2 steps (untrained, so used with --no-ood): each sampling step of
+//         a 256-row job costs ~30 ms, so jobs run long enough to be killed or cancelled mid-way.
+#include <signal.h>
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <memory>
+#include <optional>
+#include <regex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "client/synthesis_client.h"
+#include "common/synthetic_file.h"
+#include "tests/support/child_process.h"
+#include "tests/support/probes.h"
+
+namespace rtdiff {
+namespace {
+
+namespace fs = std::filesystem;
+using std::chrono::milliseconds;
+using std::chrono::seconds;
+using testing::ChildProcess;
+using testing::HealthStatus;
+using testing::HttpGet;
+using testing::kNotServing;
+using testing::kServing;
+using testing::WaitFor;
+
+const std::string kBin = std::string(RTDIFF_BINARY_DIR) + "/bin/";
+const std::string kService = "rtdiff.v1.SynthesisService";
+
+// Runs `rtdiff args...` to completion (bounded); its exit code, or -1 on timeout.
+// Its stdout (progress) is drained as it runs.
+int RunCli(const std::vector<std::string>& args, const std::string& log, seconds timeout) {
+  ChildProcess p(kBin + "rtdiff", args, log);
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  while (std::chrono::steady_clock::now() < deadline) {
+    (void)p.ReadLine(milliseconds(100));
+    if (const int code = p.Wait(milliseconds(0)); code >= 0) return code;
+  }
+  return -1;
+}
+
+// The value of the first sample line of `family` (optionally with `labels`) in a scrape, or NaN.
+double MetricValue(const std::string& scrape, const std::string& sample) {
+  const std::regex line("(^|\n)" + std::regex_replace(sample, std::regex(R"([{}"\\])"), R"(\$&)") +
+                        R"( ([0-9.e+-]+|NaN|\+Inf))");
+  std::smatch m;
+  if (!std::regex_search(scrape, m, line)) return std::numeric_limits<double>::quiet_NaN();
+  return std::stod(m[2].str());
+}
+
+void ExpectSameTransitions(const TransitionBatch& got, const TransitionBatch& want,
+                           const std::string& what) {
+  ASSERT_EQ(got.size(), want.size()) << what;
+  EXPECT_EQ(got.observations.data, want.observations.data) << what;
+  EXPECT_EQ(got.actions.data, want.actions.data) << what;
+  EXPECT_EQ(got.rewards, want.rewards) << what;
+  EXPECT_EQ(got.next_observations.data, want.next_observations.data) << what;
+  EXPECT_EQ(got.terminals, want.terminals) << what;
+  EXPECT_EQ(got.timeouts, want.timeouts) << what;
+  ASSERT_EQ(got.trajectories.size(), want.trajectories.size()) << what;
+  for (size_t i = 0; i < got.trajectories.size(); ++i) {
+    const TrajectoryRecord &a = got.trajectories[i], &b = want.trajectories[i];
+    EXPECT_EQ(std::tie(a.job, a.job_seed, a.state_index, a.noise_index, a.length,
+                       a.first_transition, a.cut_distance),
+              std::tie(b.job, b.job_seed, b.state_index, b.noise_index, b.length,
+                       b.first_transition, b.cut_distance))
+        << what << ": trajectory " << i;
+  }
+}
+
+class ServiceE2eTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    root_ = new std::string((fs::path(::testing::TempDir()) /
+                             absl::StrCat("rtdiff_e2e_", ::getpid())).string());
+    fs::remove_all(*root_);
+    fs::create_directories(*root_);
+    const std::string data = Path("umaze.hdf5");
+    ASSERT_EQ(RunCli({"dataset", "generate", "--env", "maze2d-umaze", "--steps", "20000", "--seed",
+                      "0", "--action-noise", "0.5", "--out", data},
+                     Path("generate.log"), seconds(120)),
+              0)
+        << Slurp(Path("generate.log"));
+    ASSERT_EQ(RunCli({"train", "--data", data, "--out", Path("repo/maze/1"), "--width", "64",
+                      "--depth", "1", "--steps", "300", "--threads", "1", "--ood-clusters", "8"},
+                     Path("train-maze.log"), seconds(300)),
+              0)
+        << Slurp(Path("train-maze.log"));
+    ASSERT_EQ(RunCli({"train", "--data", data, "--out", Path("repo/slow/1"), "--width", "1024",
+                      "--depth", "6", "--steps", "2", "--threads", "1", "--ood-clusters", "8"},
+                     Path("train-slow.log"), seconds(300)),
+              0)
+        << Slurp(Path("train-slow.log"));
+  }
+  static void TearDownTestSuite() {
+    fs::remove_all(*root_);
+    delete root_;
+  }
+
+  static std::string Path(const std::string& name) { return (fs::path(*root_) / name).string(); }
+  static std::string Slurp(const std::string& path) {
+    std::ifstream in(path);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  }
+
+  void TearDown() override {
+    for (auto& w : workers_) w.reset();
+    coordinator_.reset();
+  }
+
+  // Starts rtdiff-coordinator on `repo` (127.0.0.1, port `port` or any) and reads its ports.
+  void StartCoordinator(const std::string& repo, int port = 0) {
+    const std::string log = Path(absl::StrCat("coordinator-", ++processes_, ".log"));
+    coordinator_ = std::make_unique<ChildProcess>(
+        kBin + "rtdiff-coordinator",
+        std::vector<std::string>{"--listen", absl::StrCat("127.0.0.1:", port), "--model-repo", repo,
+                                 "--metrics-listen", "127.0.0.1:0", "--heartbeat-ms", "500"},
+        log);
+    std::smatch m;
+    const std::string listening = coordinator_->ReadLineStartingWith("rtdiff-coordinator listening", seconds(30));
+    ASSERT_TRUE(std::regex_search(listening, m, std::regex(R"(127\.0\.0\.1:(\d+))")))
+        << "no listening line; stderr: " << coordinator_->Stderr();
+    port_ = std::stoi(m[1].str());
+    const std::string metrics = coordinator_->ReadLineStartingWith("metrics on", seconds(10));
+    ASSERT_TRUE(std::regex_search(metrics, m, std::regex(R"(:(\d+)$)"))) << metrics;
+    metrics_port_ = std::stoi(m[1].str());
+    target_ = absl::StrCat("127.0.0.1:", port_);
+    auto client = SynthesisClient::Create(target_);
+    ASSERT_TRUE(client.ok()) << client.status();
+    client_ = std::move(client).value();
+  }
+
+  struct Worker {
+    std::unique_ptr<ChildProcess> process;
+    int metrics_port = 0, health_port = 0;
+    std::string cache_dir;
+  };
+
+  // Starts an rtdiff-worker (1 compute thread, 1 slot) and waits until it has registered.
+  Worker& StartWorker() {
+    Worker& w = *workers_.emplace_back(std::make_unique<Worker>());
+    w.metrics_port = testing::FreePort();
+    w.health_port = testing::FreePort();
+    const int n = ++processes_;
+    w.cache_dir = Path(absl::StrCat("cache-", n));
+    w.process = std::make_unique<ChildProcess>(
+        kBin + "rtdiff-worker",
+        std::vector<std::string>{"--coordinator", target_, "--threads", "1", "--slots", "1",
+                                 "--cache-dir", w.cache_dir, "--worker-id",
+                                 absl::StrCat("w", n), "--metrics-listen",
+                                 absl::StrCat("127.0.0.1:", w.metrics_port), "--health-listen",
+                                 absl::StrCat("127.0.0.1:", w.health_port)},
+        Path(absl::StrCat("worker-", n, ".log")));
+    const std::string line = w.process->ReadLineStartingWith("rtdiff-worker", seconds(30));
+    EXPECT_NE(line.find("registered with " + target_), std::string::npos)
+        << line << "; stderr: " << w.process->Stderr();
+    return w;
+  }
+
+  std::string CoordinatorMetrics() const { return HttpGet(metrics_port_, "/metrics"); }
+
+  // `rtdiff synthesize` with `common` flags, locally or through the coordinator; the file read back.
+  TransitionBatch SynthesizeWithCli(const std::string& model, const std::vector<std::string>& common,
+                                    bool remote) {
+    const std::string out = Path(absl::StrCat("synth-", ++processes_, ".hdf5"));
+    std::vector<std::string> args{"synthesize", "--model",
+                                  remote ? model : Path("repo/" + model + "/1"), "--out", out,
+                                  "--threads", "1"};
+    if (remote) args.insert(args.end(), {"--server", target_});
+    args.insert(args.end(), common.begin(), common.end());
+    const std::string log = out + ".log";
+    EXPECT_EQ(RunCli(args, log, seconds(300)), 0) << Slurp(log);
+    auto batch = ReadSyntheticFile(out);
+    EXPECT_TRUE(batch.ok()) << batch.status();
+    return batch.ok() ? *std::move(batch) : TransitionBatch{};
+  }
+
+  static RemoteSynthesisRequest SlowRequest(int64_t n, int64_t steps, int64_t states_per_job) {
+    RemoteSynthesisRequest r;
+    r.model = "slow";
+    r.num_transitions = n;
+    r.seed = 11;
+    r.options.sampling_steps = steps;
+    r.options.ood_truncation = false;
+    r.options.states_per_job = states_per_job;
+    return r;
+  }
+
+  static std::string* root_;
+  std::unique_ptr<ChildProcess> coordinator_;
+  std::vector<std::unique_ptr<Worker>> workers_;
+  std::unique_ptr<SynthesisClient> client_;
+  std::string target_;
+  int port_ = 0, metrics_port_ = 0;
+  static int processes_;  // numbers every file and directory a process gets, across tests
+};
+
+std::string* ServiceE2eTest::root_ = nullptr;
+int ServiceE2eTest::processes_ = 0;
+
+TEST_F(ServiceE2eTest, RemoteFilesAreBitIdenticalToLocalWithOneOrTwoWorkers) {
+  StartCoordinator(Path("repo"));
+  StartWorker();
+  // N = 5 is less than one trajectory; 1500 needs several jobs of at most 2 states × 8 noises ×
+  // 32 transitions, cut by the detector, the last job cut to reach exactly N.
+  for (int64_t n : {5, 1500}) {
+    const std::vector<std::string> flags{"--num-transitions", std::to_string(n), "--seed", "7",
+                                         "--steps", "8", "--states-per-job", "2"};
+    const TransitionBatch local = SynthesizeWithCli("maze", flags, /*remote=*/false);
+    ASSERT_EQ(local.size(), n);
+    const TransitionBatch one = SynthesizeWithCli("maze", flags, /*remote=*/true);
+    ExpectSameTransitions(one, local, absl::StrCat("N=", n, ", one worker"));
+    if (n == 1500) {
+      ASSERT_GE(local.trajectories.back().job, 2) << "the request should span several jobs";
+      for (size_t i = 1; i < one.trajectories.size(); ++i) {
+        ASSERT_LE(one.trajectories[i - 1].job, one.trajectories[i].job) << "jobs out of order";
+      }
+    }
+  }
+  StartWorker();
+  ASSERT_TRUE(WaitFor([&] {
+    return MetricValue(CoordinatorMetrics(), "rtdiff_workers_connected") == 2;
+  }));
+  const std::vector<std::string> flags{"--num-transitions", "1500", "--seed", "7", "--steps", "8",
+                                       "--states-per-job", "2"};
+  ExpectSameTransitions(SynthesizeWithCli("maze", flags, true),
+                        SynthesizeWithCli("maze", flags, false), "two workers");
+  const std::string scrape = CoordinatorMetrics();
+  EXPECT_EQ(MetricValue(scrape, R"(rtdiff_requests_total{status="OK"})"), 3) << scrape;
+  EXPECT_EQ(MetricValue(scrape, "rtdiff_transitions_total"), 5 + 1500 + 1500) << scrape;
+}
+
+TEST_F(ServiceE2eTest, KillNineOfAWorkerMidRequestStillGivesTheLocalOutput) {
+  StartCoordinator(Path("repo"));
+  Worker& doomed = StartWorker();
+  StartWorker();
+  // 6 jobs of 16 states × 8 noises × 32 transitions, ~1 s of sampling each.
+  const RemoteSynthesisRequest request = SlowRequest(6 * 4096 - 100, 24, 16);
+  std::atomic<bool> killed{false};
+  TransitionBatch got;
+  got.observations = FloatMatrix(0, 4);
+  got.actions = FloatMatrix(0, 2);
+  got.next_observations = FloatMatrix(0, 4);
+  auto summary = client_->Synthesize(
+      request,
+      [&](const TransitionBatch& run, int64_t offset) {
+        EXPECT_EQ(offset, got.size()) << "a gap or an overlap in the stream";
+        got.Append(run, run.size());
+        if (!killed.exchange(true)) doomed.process->Signal(SIGKILL);
+        return absl::OkStatus();
+      },
+      milliseconds(240000));
+  ASSERT_TRUE(summary.ok()) << summary.status();
+  EXPECT_EQ(doomed.process->Wait(seconds(5)), 128 + SIGKILL);
+  EXPECT_EQ(summary->transitions, request.num_transitions);
+  EXPECT_EQ(summary->jobs, 6);
+  EXPECT_GE(summary->jobs_retried, 1) << "the killed worker held a job";
+  const TransitionBatch local = SynthesizeWithCli(
+      "slow",
+      {"--num-transitions", std::to_string(request.num_transitions), "--seed", "11", "--steps",
+       "24", "--states-per-job", "16", "--no-ood"},
+      /*remote=*/false);
+  // The stream's trajectory records count from the stream start, as the file's do.
+  ExpectSameTransitions(got, local, "after kill -9");
+  EXPECT_EQ(MetricValue(CoordinatorMetrics(), "rtdiff_workers_connected"), 1);
+  EXPECT_GE(MetricValue(CoordinatorMetrics(), "rtdiff_jobs_retried_total"), 1);
+}
+
+TEST_F(ServiceE2eTest, ClientCancelStopsTheWorkersJobsWithinOneSecond) {
+  StartCoordinator(Path("repo"));
+  std::vector<Worker*> ws = {&StartWorker(), &StartWorker()};
+  // Jobs of 32 states × 8 noises at 128 Heun steps: ~10 s each uncancelled.
+  const RemoteSynthesisRequest request = SlowRequest(1000000, 128, 32);
+  std::atomic<bool> cancel{false};
+  std::optional<absl::Status> result;
+  std::thread client([&] {
+    auto batch = client_->SynthesizeAll(request, milliseconds(120000), nullptr, &cancel);
+    result = batch.status();
+  });
+  auto busy = [](const Worker* w) {
+    return MetricValue(HttpGet(w->metrics_port, "/metrics"), "rtdiff_worker_busy_slots");
+  };
+  const bool both_busy = WaitFor([&] { return busy(ws[0]) == 1 && busy(ws[1]) == 1; }, seconds(30));
+  const auto cancelled_at = std::chrono::steady_clock::now();
+  cancel = true;
+  client.join();
+  ASSERT_TRUE(both_busy) << "the workers never started the jobs";
+  ASSERT_TRUE(result.has_value());
+  EXPECT_EQ(result->code(), absl::StatusCode::kCancelled) << *result;
+  EXPECT_TRUE(WaitFor([&] { return busy(ws[0]) == 0 && busy(ws[1]) == 0; }, seconds(5)));
+  const double stopped_after =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - cancelled_at).count();
+  std::printf("[cancel] both workers idle %.3f s after the client cancelled\n", stopped_after);
+  EXPECT_LT(stopped_after, 1.0);
+  for (const Worker* w : ws) {
+    const std::string scrape = HttpGet(w->metrics_port, "/metrics");
+    EXPECT_EQ(MetricValue(scrape, R"(rtdiff_worker_jobs_total{status="CANCELLED"})"), 1) << scrape;
+  }
+  EXPECT_EQ(MetricValue(CoordinatorMetrics(), R"(rtdiff_requests_total{status="CANCELLED"})"), 1);
+}
+
+TEST_F(ServiceE2eTest, BadRequestsGetTheirStatusAndOthersCarryOn) {
+  StartCoordinator(Path("repo"));
+  RemoteSynthesisRequest good;
+  good.model = "maze";
+  good.num_transitions = 20;
+  good.seed = 3;
+  good.options.sampling_steps = 4;
+  good.options.states_per_job = 2;
+  // No worker yet: the coordinator fails fast rather than waiting for one.
+  EXPECT_EQ(client_->SynthesizeAll(good, seconds(30)).status().code(),
+            absl::StatusCode::kUnavailable);
+  StartWorker();
+  ASSERT_TRUE(WaitFor([&] { return HealthStatus(target_, kService) == kServing; }));
+
+  auto expect = [&](const RemoteSynthesisRequest& r, absl::StatusCode code, const std::string& text) {
+    const absl::Status s = client_->SynthesizeAll(r, seconds(30)).status();
+    EXPECT_EQ(s.code(), code) << s;
+    EXPECT_NE(s.message().find(text), std::string::npos) << s;
+  };
+  RemoteSynthesisRequest r = good;
+  r.model = "nope";
+  expect(r, absl::StatusCode::kNotFound, "nope");
+  r.model = "maze@9";
+  expect(r, absl::StatusCode::kNotFound, "maze@9");
+  r = good;
+  r.num_transitions = 0;
+  expect(r, absl::StatusCode::kInvalidArgument, "num_transitions");
+  r = good;
+  r.options.noises_per_state = 0;
+  expect(r, absl::StatusCode::kInvalidArgument, "noises_per_state");
+  r = good;
+  r.options.dis_m = -1;
+  expect(r, absl::StatusCode::kInvalidArgument, "dis_m");
+  r = good;
+  r.initial_states = FloatMatrix(2, 3);  // the model's states have 4 dims
+  r.initial_terminal = {0, 0};
+  expect(r, absl::StatusCode::kInvalidArgument, "initial_states");
+  r.initial_states = FloatMatrix(2, 4);
+  r.initial_states.data[5] = std::numeric_limits<float>::quiet_NaN();
+  expect(r, absl::StatusCode::kInvalidArgument, "initial_states");
+
+  // The service still serves, and a good request mid-stream of bad ones completes exactly.
+  auto ok = client_->SynthesizeAll(good, seconds(60));
+  ASSERT_TRUE(ok.ok()) << ok.status();
+  EXPECT_EQ(ok->size(), 20);
+  const std::string scrape = CoordinatorMetrics();
+  EXPECT_EQ(MetricValue(scrape, R"(rtdiff_requests_total{status="NOT_FOUND"})"), 2) << scrape;
+  EXPECT_EQ(MetricValue(scrape, R"(rtdiff_requests_total{status="UNAVAILABLE"})"), 1) << scrape;
+}
+
+TEST_F(ServiceE2eTest, ASlowReaderKeepsCoordinatorMemoryBounded) {
+  StartCoordinator(Path("repo"));
+  StartWorker();
+  StartWorker();
+  // ~1.5M transitions (≈ 70 MB on the wire) from fast jobs; the reader stops for 4 s after the
+  // first batch while the workers could keep producing.
+  RemoteSynthesisRequest r;
+  r.model = "maze";
+  r.num_transitions = 1500000;
+  r.seed = 5;
+  r.options.sampling_steps = 2;
+  r.options.ood_truncation = false;
+  int64_t received = 0, baseline = -1, peak = -1;
+  auto summary = client_->Synthesize(
+      r,
+      [&](const TransitionBatch& run, int64_t) {
+        if (received == 0) {
+          baseline = coordinator_->ResidentBytes();
+          for (int i = 0; i < 40; ++i) {
+            std::this_thread::sleep_for(milliseconds(100));
+            peak = std::max(peak, coordinator_->ResidentBytes());
+          }
+        }
+        received += run.size();
+        return absl::OkStatus();
+      },
+      milliseconds(300000));
+  ASSERT_TRUE(summary.ok()) << summary.status();
+  EXPECT_EQ(received, r.num_transitions);
+  ASSERT_GT(baseline, 0);
+  const double grown_mb = static_cast<double>(peak - baseline) / (1 << 20);
+  std::printf("[slow reader] coordinator RSS %.1f MB, +%.1f MB while the reader paused; request "
+              "%.1f MB of transitions\n",
+              static_cast<double>(baseline) / (1 << 20), grown_mb,
+              static_cast<double>(r.num_transitions) * 11 * 4 / (1 << 20));
+  EXPECT_LT(grown_mb, 24.0);
+}
+
+TEST_F(ServiceE2eTest, AWorkerRefusesACorruptCheckpointNamingTheDigest) {
+  const std::string repo = Path("corrupt-repo");
+  fs::create_directories(repo + "/bad");
+  fs::copy(Path("repo/maze/1"), repo + "/bad/1", fs::copy_options::recursive);
+  StartCoordinator(repo);
+  // The coordinator verified the checkpoint at start; now its weights change on disk, so what it
+  // serves no longer matches the sha256 its manifest announces.
+  {
+    std::fstream f(repo + "/bad/1/weights.pt", std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(200);
+    f.put('\x5a');
+  }
+  Worker& w = StartWorker();
+  RemoteSynthesisRequest r;
+  r.model = "bad";
+  r.num_transitions = 10;
+  r.options.sampling_steps = 2;
+  r.options.ood_truncation = false;
+  const absl::Status s = client_->SynthesizeAll(r, seconds(60)).status();
+  std::printf("[corrupt] %s\n", s.ToString().c_str());
+  EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition) << s;
+  EXPECT_NE(s.message().find("weights.pt"), std::string::npos) << s;
+  EXPECT_NE(s.message().find("sha256"), std::string::npos) << s;
+  EXPECT_NE(w.process->Stderr().find("weights.pt"), std::string::npos) << w.process->Stderr();
+  // Nothing corrupt was cached, and the worker is still registered and healthy.
+  for (const auto& entry : fs::directory_iterator(w.cache_dir)) {
+    ADD_FAILURE() << "left in the cache: " << entry.path();
+  }
+  EXPECT_EQ(HealthStatus(absl::StrCat("127.0.0.1:", w.health_port), ""), kServing);
+}
+
+TEST_F(ServiceE2eTest, HealthFlipsWithWorkersAndBothProcessesExposeTheirMetricFamilies) {
+  StartCoordinator(Path("repo"));
+  EXPECT_EQ(HealthStatus(target_, kService), kNotServing);  // models, but no worker
+  Worker& w = StartWorker();
+  EXPECT_TRUE(WaitFor([&] { return HealthStatus(target_, kService) == kServing; }));
+  EXPECT_EQ(HealthStatus(absl::StrCat("127.0.0.1:", w.health_port), ""), kServing);
+  RemoteSynthesisRequest r;
+  r.model = "maze";
+  r.num_transitions = 100;
+  r.options.sampling_steps = 4;
+  ASSERT_TRUE(client_->SynthesizeAll(r, seconds(60)).ok());
+
+  const std::string scrape = CoordinatorMetrics();
+  for (const std::string family :
+       {"rtdiff_requests_total counter", "rtdiff_request_duration_seconds histogram",
+        "rtdiff_transitions_total counter", "rtdiff_jobs_total counter",
+        "rtdiff_jobs_retried_total counter", "rtdiff_workers_connected gauge",
+        "rtdiff_queue_depth gauge", "rtdiff_trajectory_length histogram",
+        "rtdiff_sampler_steps_total counter"}) {
+    EXPECT_NE(scrape.find("# TYPE " + family), std::string::npos) << family << "\n" << scrape;
+  }
+  EXPECT_NE(scrape.find("Content-Type: text/plain; version=0.0.4"), std::string::npos) << scrape;
+  const std::string worker_scrape = HttpGet(w.metrics_port, "/metrics");
+  for (const std::string family :
+       {"rtdiff_worker_jobs_total counter", "rtdiff_worker_job_duration_seconds histogram",
+        "rtdiff_worker_sampler_steps_total counter", "rtdiff_worker_busy_slots gauge",
+        "rtdiff_worker_checkpoint_fetches_total counter"}) {
+    EXPECT_NE(worker_scrape.find("# TYPE " + family), std::string::npos) << family;
+  }
+
+  w.process->Signal(SIGKILL);
+  EXPECT_TRUE(WaitFor([&] { return HealthStatus(target_, kService) == kNotServing; }));
+  EXPECT_EQ(MetricValue(CoordinatorMetrics(), "rtdiff_workers_connected"), 0);
+}
+
+TEST_F(ServiceE2eTest, AWorkerReconnectsWhenTheCoordinatorRestartsOnItsAddress) {
+  const int port = testing::FreePort();
+  StartCoordinator(Path("repo"), port);
+  Worker& w = StartWorker();
+  coordinator_->Signal(SIGTERM);
+  EXPECT_EQ(coordinator_->Wait(seconds(10)), 0) << coordinator_->Stderr();
+  EXPECT_TRUE(WaitFor([&] {
+    return HealthStatus(absl::StrCat("127.0.0.1:", w.health_port), "") == kNotServing;
+  }));
+  StartCoordinator(Path("repo"), port);
+  EXPECT_NE(w.process->ReadLineStartingWith("rtdiff-worker", seconds(30)).find("registered"),
+            std::string::npos);
+  EXPECT_TRUE(WaitFor([&] { return HealthStatus(target_, kService) == kServing; }));
+  RemoteSynthesisRequest r;
+  r.model = "maze";
+  r.num_transitions = 50;
+  r.options.sampling_steps = 4;
+  auto batch = client_->SynthesizeAll(r, seconds(60));
+  ASSERT_TRUE(batch.ok()) << batch.status();
+  EXPECT_EQ(batch->size(), 50);
+  // Both processes stop cleanly on SIGTERM.
+  w.process->Signal(SIGTERM);
+  EXPECT_EQ(w.process->Wait(seconds(10)), 0) << w.process->Stderr();
+  coordinator_->Signal(SIGTERM);
+  EXPECT_EQ(coordinator_->Wait(seconds(10)), 0) << coordinator_->Stderr();
+}
+
+}  // namespace
+}  // namespace rtdiff

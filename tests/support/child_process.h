@@ -1,0 +1,51 @@
+// ChildProcess: a program started by a test (fork + execv), its stdout on a pipe the test reads line
+// by line, its stderr in a file. The destructor kills (SIGKILL) and reaps it if it still runs, so
+// a failing test never leaves processes behind.
+//
+// Thread-safety: one thread per ChildProcess.
+#ifndef RTDIFF_TESTS_SUPPORT_CHILD_PROCESS_H_
+#define RTDIFF_TESTS_SUPPORT_CHILD_PROCESS_H_
+
+#include <sys/types.h>
+
+#include <chrono>
+#include <string>
+#include <vector>
+
+namespace rtdiff::testing {
+
+class ChildProcess {
+ public:
+  // Starts `binary` with `args`; stderr goes to `stderr_path` (truncated).
+  ChildProcess(const std::string& binary, const std::vector<std::string>& args,
+               const std::string& stderr_path);
+  ~ChildProcess();
+  ChildProcess(const ChildProcess&) = delete;
+  ChildProcess& operator=(const ChildProcess&) = delete;
+
+  // The next stdout line, waiting up to `timeout`; "" on timeout or end of file.
+  std::string ReadLine(std::chrono::milliseconds timeout);
+  // Reads lines until one starts with `prefix` (returned) or `timeout` passes ("").
+  std::string ReadLineStartingWith(const std::string& prefix, std::chrono::milliseconds timeout);
+
+  // The exit code, waiting up to `timeout`; -1 while it still runs, 128 + n when killed by signal n.
+  int Wait(std::chrono::milliseconds timeout);
+  void Signal(int sig);
+  pid_t pid() const { return pid_; }
+  bool running();
+  // Resident set size from /proc/<pid>/status, in bytes; -1 when unreadable.
+  int64_t ResidentBytes() const;
+  // Everything the process wrote to stderr so far.
+  std::string Stderr() const;
+
+ private:
+  pid_t pid_ = -1;
+  int stdout_fd_ = -1;
+  int exit_code_ = -1;
+  std::string stderr_path_;
+  std::string buffer_;
+};
+
+}  // namespace rtdiff::testing
+
+#endif  // RTDIFF_TESTS_SUPPORT_CHILD_PROCESS_H_
