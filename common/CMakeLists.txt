@@ -58,3 +58,8 @@ rtdiff_cc_library(NAME rtdiff_analysis
 
 # The illustrative 2-D danger-strip task and its gapped dataset (design §1.7); no MuJoCo.
 rtdiff_cc_library(NAME rtdiff_danger_strip SRCS danger_strip_env.cc PUBLIC_DEPS rtdiff_base)
+
+# GET /metrics over plain sockets, for rtdiff-coordinator and rtdiff-worker (prometheus-cpp's
+# Exposer cannot start its threads next to LibTorch: see metrics_http_server.h).
+rtdiff_cc_library(NAME rtdiff_metrics_http SRCS metrics_http_server.cc
+  PUBLIC_DEPS absl::status absl::statusor DEPS absl::strings)

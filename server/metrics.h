@@ -17,7 +17,7 @@
 //
 // Metrics are always collected (a prometheus-cpp registry); Expose() additionally serves them as
 // Prometheus text on `GET /metrics` (MetricsHttpServer: prometheus::Exposer cannot start its
-// threads in a process that links LibTorch, see metrics_http_server.h).
+// threads in a process that links LibTorch, see common/metrics_http_server.h).
 //
 // Thread-safety: every method may be called concurrently (prometheus-cpp metrics are atomic).
 #ifndef RTDIFF_SERVER_METRICS_H_

@@ -18,3 +18,4 @@ rtdiff_cc_test(NAME synthesis_analysis_test SRCS synthesis_analysis_test.cc DEPS
 rtdiff_cc_test(NAME danger_strip_env_test SRCS danger_strip_env_test.cc DEPS rtdiff_danger_strip)
 rtdiff_cc_test(NAME denoiser_test SRCS denoiser_test.cc DEPS rtdiff_diffusion)
 rtdiff_cc_test(NAME diffusion_config_test SRCS diffusion_config_test.cc DEPS rtdiff_windows)
+rtdiff_cc_test(NAME metrics_http_server_test SRCS metrics_http_server_test.cc DEPS rtdiff_metrics_http)

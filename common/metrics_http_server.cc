@@ -1,4 +1,4 @@
-#include "worker/metrics_http_server.h"
+#include "common/metrics_http_server.h"
 
 #include <fcntl.h>
 #include <netdb.h>
@@ -9,10 +9,12 @@
 
 #include <cerrno>
 #include <chrono>
+#include <vector>
 #include <cstring>
 
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
+#include "absl/strings/str_split.h"
 #include "absl/strings/str_cat.h"
 
 namespace rtdiff {
@@ -140,11 +142,21 @@ void MetricsHttpServer::Answer(int fd) {
     request.append(buffer, static_cast<size_t>(n));
   }
   const std::string line = request.substr(0, request.find("\r\n"));
-  if (absl::StartsWith(line, "GET /metrics ") || absl::StartsWith(line, "GET /metrics?") ||
-      line == "GET /metrics") {
-    WriteAll(fd, Response("200 OK", "text/plain; version=0.0.4; charset=utf-8", render_()));
+  const std::vector<std::string> parts = absl::StrSplit(line, ' ');
+  if (parts.size() != 3 || !absl::StartsWith(parts[2], "HTTP/")) {
+    WriteAll(fd, Response("400 Bad Request", "text/plain", "expected METHOD PATH HTTP/1.x\n"));
+    return;
+  }
+  const std::string path = parts[1].substr(0, parts[1].find('?'));
+  if (path != "/metrics") {
+    WriteAll(fd, Response("404 Not Found", "text/plain", "only /metrics is served here\n"));
+  } else if (parts[0] != "GET" && parts[0] != "HEAD") {
+    WriteAll(fd, Response("405 Method Not Allowed", "text/plain", "GET or HEAD only\n"));
   } else {
-    WriteAll(fd, Response("404 Not Found", "text/plain", "only GET /metrics is served here\n"));
+    std::string response =
+        Response("200 OK", "text/plain; version=0.0.4; charset=utf-8", render_());
+    if (parts[0] == "HEAD") response.resize(response.find("\r\n\r\n") + 4);
+    WriteAll(fd, response);
   }
 }
 

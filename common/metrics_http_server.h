@@ -1,5 +1,7 @@
-// MetricsHttpServer: a minimal HTTP/1.x server answering GET /metrics with a rendered text body
-// (the Prometheus text format) and 404 to anything else, on one background thread.
+// MetricsHttpServer: a minimal HTTP/1.x server answering `GET /metrics` (and HEAD) with a text body
+// rendered on demand (the Prometheus text format), on one background thread; another path gets
+// 404, another method 405, a malformed request line 400. Used by rtdiff-coordinator and
+// rtdiff-worker.
 //
 // Why not prometheus::Exposer: its civetweb threads are created with a fixed 100 KiB stack, and
 // in a process that loads LibTorch the static TLS alone (OpenBLAS ~60 KiB, glog ~30 KiB, torch
@@ -10,8 +12,8 @@
 //
 // Thread-safety: `render` is called on the server thread; the object may be destroyed from any
 // thread (the destructor stops and joins the server).
-#ifndef RTDIFF_WORKER_METRICS_HTTP_SERVER_H_
-#define RTDIFF_WORKER_METRICS_HTTP_SERVER_H_
+#ifndef RTDIFF_COMMON_METRICS_HTTP_SERVER_H_
+#define RTDIFF_COMMON_METRICS_HTTP_SERVER_H_
 
 #include <functional>
 #include <memory>
@@ -48,4 +50,4 @@ class MetricsHttpServer {
 
 }  // namespace rtdiff
 
-#endif  // RTDIFF_WORKER_METRICS_HTTP_SERVER_H_
+#endif  // RTDIFF_COMMON_METRICS_HTTP_SERVER_H_
