@@ -100,6 +100,7 @@ absl::StatusOr<FloatMatrix> DiffusionModel::Sample(const FloatMatrix& conditions
     }
     at::Generator churn = at::detail::createCPUGenerator(MixSeed(options.seed, 2));
     in.churn_generator = &churn;
+    in.noise_group = options.noise_group;
     in.steps = steps;
     in.cancel = options.cancel;
     in.on_step = options.on_step;

@@ -45,6 +45,8 @@ class DiffusionModel {
     // Optional standard-normal initial noises [rows, sample_dim] (e.g. from noise control);
     // when null they are drawn from the seed. Not owned.
     const FloatMatrix* initial_noise = nullptr;
+    // Noise-control the churn noise in runs of this many rows (HeunSamplerInputs::noise_group).
+    int64_t noise_group = 0;
     const std::atomic<bool>* cancel = nullptr;  // checked before every step; not owned
     std::function<void(int64_t, int64_t)> on_step;  // (steps done, steps)
   };

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
+#include "common/noise_control.h"
 
 namespace rtdiff {
 
@@ -70,6 +71,10 @@ absl::StatusOr<torch::Tensor> HeunSample(const DenoiserImpl& net, const EdmConfi
   }
   if (in.churn_generator == nullptr) return absl::InvalidArgumentError("no churn generator");
   if (in.steps < 1) return absl::InvalidArgumentError("steps must be >= 1");
+  if (in.noise_group >= 2 && batch % in.noise_group != 0) {
+    return absl::InvalidArgumentError(absl::StrCat("noise_group ", in.noise_group,
+                                                   " does not divide the batch of ", batch));
+  }
 
   c10::InferenceMode inference;
   const std::vector<double> sigmas = KarrasSigmas(c, in.steps);
@@ -113,6 +118,12 @@ absl::StatusOr<torch::Tensor> HeunSample(const DenoiserImpl& net, const EdmConfi
     x_hat.copy_(x);
     if (gamma > 0) {
       eps.normal_(0.0, 1.0, *in.churn_generator);
+      if (in.noise_group >= 2) {
+        float* data = eps.data_ptr<float>();
+        for (int64_t r = 0; r < batch; r += in.noise_group) {
+          ControlNoiseRows(data + r * dim, in.noise_group, dim);
+        }
+      }
       x_hat.add_(eps, c.s_noise * std::sqrt(sigma_hat * sigma_hat - sigma * sigma));
       clamp_inpaint(x_hat);
     }

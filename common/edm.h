@@ -42,6 +42,10 @@ struct HeunSamplerInputs {
   torch::Tensor inpaint;        // [B, inpaint_dims] normalised values, or undefined
   torch::Tensor initial_noise;  // [B, d] standard normal draws (scaled by σ_0 here)
   at::Generator* churn_generator = nullptr;  // draws the churn noise; required
+  // When >= 2, the churn noise of every step is noise-controlled (noise_control.h) in runs of this
+  // many consecutive rows — the n rows of one s0 — as their initial noise was. B must be a
+  // multiple of it. 0 or 1: i.i.d. churn noise.
+  int64_t noise_group = 0;
   int64_t steps = 128;
   const std::atomic<bool>* cancel = nullptr;  // checked before every step
   // Called after every step with (steps done, steps); may be empty.

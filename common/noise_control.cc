@@ -30,14 +30,19 @@ double SumEnergy(const FloatMatrix& noises, int64_t first_row, int64_t count) {
 
 NoiseControlReport ControlNoiseGroup(FloatMatrix& noises, int64_t first_row, int64_t count,
                                      const NoiseControlOptions& options) {
+  if (count <= 0 || noises.cols == 0) return {};
+  return ControlNoiseRows(noises.row(first_row), count, noises.cols, options);
+}
+
+NoiseControlReport ControlNoiseRows(float* rows, int64_t count, int64_t dim,
+                                    const NoiseControlOptions& options) {
   NoiseControlReport report;
-  const int64_t dim = noises.cols;
   if (count <= 0 || dim == 0) return report;
   std::vector<double> norms(static_cast<size_t>(count));
   // Work in double; write back once.
   std::vector<double> x(static_cast<size_t>(count * dim));
   for (int64_t i = 0; i < count; ++i) {
-    const float* row = noises.row(first_row + i);
+    const float* row = rows + i * dim;
     double sq = 0;
     for (int64_t c = 0; c < dim; ++c) {
       x[i * dim + c] = row[c];
@@ -72,7 +77,7 @@ NoiseControlReport ControlNoiseGroup(FloatMatrix& noises, int64_t first_row, int
   }
   report.sum_energy_after = e;
   for (int64_t i = 0; i < count; ++i) {
-    float* row = noises.row(first_row + i);
+    float* row = rows + i * dim;
     for (int64_t c = 0; c < dim; ++c) row[c] = static_cast<float>(x[i * dim + c]);
   }
   return report;

@@ -1,4 +1,7 @@
 // Noise control (paper §4.3, Eq. 4; design §1.6): spreads the n initial noises of one s0 apart.
+// rtdiff applies it to the churn noise of every sampler step as well (edm.h): with SynthER's
+// S_churn = 80 the stochastic sampler forgets its initial noise, so controlling only that had no
+// measurable effect (docs/results.md).
 //
 // Minimises Σ_i Σ_j x_i·x_j = ‖Σ_i x_i‖² subject to every x_i keeping the norm it was drawn with,
 // so each noise is still a plausible Gaussian draw (its radius is untouched and its direction is
@@ -30,6 +33,10 @@ struct NoiseControlReport {
 // Controls rows [first_row, first_row + count) of `noises` in place.
 NoiseControlReport ControlNoiseGroup(FloatMatrix& noises, int64_t first_row, int64_t count,
                                      const NoiseControlOptions& options = {});
+
+// The same on `count` contiguous rows of `dim` floats (e.g. the sampler's churn noise).
+NoiseControlReport ControlNoiseRows(float* rows, int64_t count, int64_t dim,
+                                    const NoiseControlOptions& options = {});
 
 // ‖Σx_i‖²/(n·dim) over rows [first_row, first_row + count).
 double SumEnergy(const FloatMatrix& noises, int64_t first_row, int64_t count);

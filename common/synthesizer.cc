@@ -162,6 +162,8 @@ absl::StatusOr<TransitionBatch> Synthesizer::RunJobFromStates(
   sample_options.steps = options_.sampling_steps;
   sample_options.seed = job_seed;
   sample_options.initial_noise = &noise;
+  // The churn noise of one state's n rows is spread apart every step, as its initial noise was.
+  if (options_.noise_control) sample_options.noise_group = n;
   sample_options.cancel = cancel;
   RTDIFF_ASSIGN_OR_RETURN(FloatMatrix x, model_->Sample(conditions, sample_options));
 

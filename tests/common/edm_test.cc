@@ -4,6 +4,7 @@
 
 #include <ATen/CPUGeneratorImpl.h>
 
+#include <algorithm>
 #include <cmath>
 
 namespace rtdiff {
@@ -57,6 +58,59 @@ TEST_F(EdmTest, OneStepSamplerMatchesTheClosedFormWithAZeroNetwork) {
   const double sigma = 80.0, c_skip = 1.0 / (sigma * sigma + 1.0);
   // x0 = σ·1; D = c_skip·x0; x1 = x0 + (0 − σ)(x0 − D)/σ = D.
   EXPECT_NEAR(x->index({0, 0}).item<double>(), c_skip * sigma, 1e-6);
+}
+
+// With a zero network the sampler is linear with the same coefficients for every row, so from
+// zero initial noise each output row is a fixed combination of that row's churn draws: a group
+// whose churn noise sums to zero every step ends with rows that sum to zero.
+TEST_F(EdmTest, NoiseGroupsControlTheChurnNoiseOfEachGroup) {
+  DenoiserConfig net_config;
+  net_config.width = 16;
+  net_config.depth = 1;
+  const int64_t dim = 24, group = 4, rows = 3 * group;
+  Denoiser net(dim, 0, net_config, 1);
+  {
+    torch::NoGradGuard no_grad;
+    for (auto& p : net->parameters()) p.zero_();
+  }
+  auto run = [&](int64_t noise_group) {
+    at::Generator gen = at::detail::createCPUGenerator(9);
+    HeunSamplerInputs in;
+    in.initial_noise = torch::zeros({rows, dim});
+    in.churn_generator = &gen;
+    in.steps = 16;
+    in.noise_group = noise_group;
+    return HeunSample(*net, config_, in);
+  };
+  // ‖Σ rows‖² / (n · Σ ‖row‖²) over each group: ≈ 1/n·n = 1 for independent rows, 0 controlled.
+  auto worst_sum_ratio = [&](const torch::Tensor& x) {
+    double worst = 0;
+    for (int64_t g = 0; g < rows; g += group) {
+      const torch::Tensor rows_g = x.narrow(0, g, group).to(torch::kFloat64);
+      const double sum = rows_g.sum(0).pow(2).sum().item<double>();
+      const double norms = rows_g.pow(2).sum().item<double>();
+      worst = std::max(worst, sum / norms);
+    }
+    return worst;
+  };
+  auto iid = run(0), one = run(1), controlled = run(group);
+  ASSERT_TRUE(iid.ok() && one.ok() && controlled.ok());
+  EXPECT_TRUE(torch::equal(*iid, *one)) << "a group of one changes nothing";
+  EXPECT_GT(worst_sum_ratio(*iid), 0.1);
+  EXPECT_LT(worst_sum_ratio(*controlled), 1e-4);
+  // Each row keeps its scale: the controlled noise has the drawn norms.
+  const double iid_norm = iid->pow(2).sum().item<double>();
+  const double controlled_norm = controlled->pow(2).sum().item<double>();
+  EXPECT_NEAR(controlled_norm / iid_norm, 1.0, 0.2);
+
+  at::Generator gen = at::detail::createCPUGenerator(9);
+  HeunSamplerInputs bad;
+  bad.initial_noise = torch::zeros({rows, dim});
+  bad.churn_generator = &gen;
+  bad.noise_group = 5;
+  const absl::Status refused = HeunSample(*net, config_, bad).status();
+  EXPECT_EQ(refused.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.message().find("noise_group"), std::string::npos) << refused;
 }
 
 TEST_F(EdmTest, InpaintedCoordinatesHoldTheirValuesAndCancelStops) {
