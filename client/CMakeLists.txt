@@ -3,7 +3,7 @@ rtdiff_cc_library(NAME rtdiff_cli
        bench_commands.cc synthesize_command.cc illustrate_command.cc analyze_command.cc
   PUBLIC_DEPS CLI11::CLI11 absl::status
   DEPS rtdiff_data rtdiff_env rtdiff_diffusion rtdiff_checkpoint rtdiff_compute rtdiff_bench
-       rtdiff_synthesis rtdiff_ood rtdiff_danger_strip rtdiff_analysis rtdiff_client
+       rtdiff_service_bench rtdiff_synthesis rtdiff_ood rtdiff_danger_strip rtdiff_analysis rtdiff_client
        nlohmann_json::nlohmann_json absl::strings absl::str_format)
 
 rtdiff_cc_binary(NAME rtdiff OUTPUT_NAME rtdiff

@@ -10,6 +10,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "bench/sampler_benchmark.h"
+#include "bench/service_benchmark.h"
 #include "client/cli_support.h"
 #include "common/compute_threads.h"
 #include "common/status_macros.h"
@@ -138,6 +139,69 @@ absl::Status RunSampler(SamplerFlags f) {
   return absl::OkStatus();
 }
 
+struct ServiceFlags {
+  ServiceBenchOptions options;
+  bool json = false;
+};
+
+absl::Status RunService(const ServiceFlags& f) {
+  const ServiceBenchOptions& o = f.options;
+  if (o.workers < 1) return UsageError("--workers", absl::StrCat("must be >= 1, got ", o.workers));
+  if (o.threads < 0) {
+    return UsageError("--threads", absl::StrCat("must be >= 0 (0 = cores / workers), got ", o.threads));
+  }
+  for (auto [flag, value] : {std::pair{"--num-transitions", o.num_transitions},
+                             std::pair{"--steps", o.sampling_steps},
+                             std::pair{"--stream-transitions", o.stream_transitions}}) {
+    if (value < 1) return UsageError(flag, absl::StrCat("must be > 0, got ", value));
+  }
+  RTDIFF_ASSIGN_OR_RETURN(ServiceBenchResult r, RunServiceBenchmark(o));
+  const ServiceBenchOptions& ro = r.options;
+  std::printf("service benchmark: %s, %lld transitions at %lld Heun steps (OOD truncation %s), "
+              "seed %llu; %d worker(s) x %d compute threads, in-process %d threads\n",
+              r.model.c_str(), static_cast<long long>(ro.num_transitions),
+              static_cast<long long>(ro.sampling_steps), r.ood_truncation ? "on" : "off",
+              static_cast<unsigned long long>(ro.seed), ro.workers, ro.threads,
+              ro.workers * ro.threads);
+  std::printf("  %-40s %10.3f s %14.0f transitions/s\n", "in-process Synthesizer",
+              r.inprocess_seconds, r.inprocess_transitions_per_s);
+  std::printf("  %-40s %10.3f s %14.0f transitions/s\n", "coordinator + workers (loopback)",
+              r.e2e_seconds, r.e2e_transitions_per_s);
+  std::printf("  e2e_over_inprocess %.3f; first batch after %.1f ms; outputs %s\n",
+              r.e2e_over_inprocess, r.first_batch_ms,
+              !r.identical.has_value() ? "not compared (threads differ)"
+              : *r.identical           ? "bit-identical"
+                                       : "DIFFER");
+  std::printf("  streaming (trivially fast job): %lld transitions in %.3f s = %.2fM transitions/s "
+              "(%lld client batches); the same jobs in-process alone: %.2fM transitions/s\n",
+              static_cast<long long>(ro.stream_transitions), r.stream_seconds,
+              r.stream_transitions_per_s / 1e6, static_cast<long long>(r.stream_messages),
+              r.stream_job_transitions_per_s / 1e6);
+  if (f.json) {
+    nlohmann::json j = {{"model", r.model},
+                        {"workers", ro.workers},
+                        {"threads_per_worker", ro.threads},
+                        {"num_transitions", ro.num_transitions},
+                        {"sampling_steps", ro.sampling_steps},
+                        {"ood_truncation", r.ood_truncation},
+                        {"inprocess_seconds", r.inprocess_seconds},
+                        {"e2e_seconds", r.e2e_seconds},
+                        {"e2e_over_inprocess", r.e2e_over_inprocess},
+                        {"first_batch_ms", r.first_batch_ms},
+                        {"stream_transitions", ro.stream_transitions},
+                        {"stream_seconds", r.stream_seconds},
+                        {"stream_transitions_per_s", r.stream_transitions_per_s},
+                        {"stream_messages", r.stream_messages},
+                        {"stream_job_transitions_per_s", r.stream_job_transitions_per_s}};
+    j["identical"] = r.identical.has_value() ? nlohmann::json(*r.identical) : nlohmann::json(nullptr);
+    std::printf("%s\n", j.dump().c_str());
+  }
+  if (r.identical.has_value() && !*r.identical) {
+    return absl::InternalError("the service's output differs from in-process synthesis");
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 void RegisterBenchCommands(CLI::App& app, int* exit_code) {
@@ -169,6 +233,27 @@ void RegisterBenchCommands(CLI::App& app, int* exit_code) {
       ->default_val(o.training_steps);
   sampler->add_flag("--json", f->json, "Print one JSON object on the last line");
   sampler->callback([f, exit_code] { *exit_code = ReportAndExitCode(RunSampler(*f)); });
+
+  auto sf = std::make_shared<ServiceFlags>();
+  ServiceBenchOptions& so = sf->options;
+  CLI::App* service = bench->add_subcommand(
+      "service", "In-process synthesis vs the same request through coordinator + workers, and "
+                 "the streaming path with a trivially fast job");
+  service->add_option("--workers", so.workers, "rtdiff-worker processes")->default_val(so.workers);
+  service->add_option("--threads", so.threads, "Compute threads per worker (0 = cores / workers)")
+      ->default_val(0);
+  service->add_option("--model", so.model,
+                      "Checkpoint directory (default: an untrained W1024 depth-6 Maze2D model)");
+  service->add_option("--num-transitions", so.num_transitions, "Transitions of the compared request")
+      ->default_val(so.num_transitions);
+  service->add_option("--steps", so.sampling_steps, "Heun steps of the compared request")
+      ->default_val(so.sampling_steps);
+  service->add_option("--seed", so.seed, "Request seed")->default_val(so.seed);
+  service->add_option("--stream-transitions", so.stream_transitions,
+                      "Transitions of the streaming run")
+      ->default_val(so.stream_transitions);
+  service->add_flag("--json", sf->json, "Print one JSON object on the last line");
+  service->callback([sf, exit_code] { *exit_code = ReportAndExitCode(RunService(*sf)); });
 }
 
 }  // namespace rtdiff::cli

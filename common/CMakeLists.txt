@@ -63,3 +63,6 @@ rtdiff_cc_library(NAME rtdiff_danger_strip SRCS danger_strip_env.cc PUBLIC_DEPS 
 # Exposer cannot start its threads next to LibTorch: see metrics_http_server.h).
 rtdiff_cc_library(NAME rtdiff_metrics_http SRCS metrics_http_server.cc
   PUBLIC_DEPS absl::status absl::statusor DEPS absl::strings)
+
+# Child processes with a line-read stdout (the service benchmark and the end-to-end tests).
+rtdiff_cc_library(NAME rtdiff_process SRCS child_process.cc)

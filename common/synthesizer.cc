@@ -16,19 +16,29 @@ namespace {
 constexpr int64_t kMaxBarrenJobs = 100;
 
 // Appends one transition to `batch`.
-void PushTransition(TransitionBatch& batch, const float* obs, const float* action, float reward,
-                    const float* next_obs, bool terminal, bool last, int64_t ds, int64_t da) {
-  const int64_t r = batch.observations.rows;
-  for (FloatMatrix* m : {&batch.observations, &batch.actions, &batch.next_observations}) {
-    ++m->rows;
-    m->data.resize(static_cast<size_t>(m->rows * m->cols));
-  }
+// A batch of `n` transitions, every array sized (filled in by SetTransition).
+TransitionBatch SizedBatch(int64_t ds, int64_t da, int64_t n) {
+  TransitionBatch b;
+  b.observations = FloatMatrix(n, ds);
+  b.actions = FloatMatrix(n, da);
+  b.next_observations = FloatMatrix(n, ds);
+  b.rewards.resize(static_cast<size_t>(n));
+  b.terminals.resize(static_cast<size_t>(n));
+  b.timeouts.resize(static_cast<size_t>(n));
+  return b;
+}
+
+// Row r of `batch`; the timeout marks the last transition of a trajectory that does not end in a
+// terminal state.
+void SetTransition(TransitionBatch& batch, int64_t r, const float* obs, const float* action,
+                   float reward, const float* next_obs, bool terminal, bool last) {
+  const int64_t ds = batch.observations.cols, da = batch.actions.cols;
   std::memcpy(batch.observations.row(r), obs, sizeof(float) * ds);
   if (da > 0) std::memcpy(batch.actions.row(r), action, sizeof(float) * da);
   std::memcpy(batch.next_observations.row(r), next_obs, sizeof(float) * ds);
-  batch.rewards.push_back(reward);
-  batch.terminals.push_back(terminal ? 1 : 0);
-  batch.timeouts.push_back(last && !terminal ? 1 : 0);
+  batch.rewards[r] = reward;
+  batch.terminals[r] = terminal ? 1 : 0;
+  batch.timeouts[r] = last && !terminal ? 1 : 0;
 }
 
 TransitionBatch EmptyBatch(int64_t ds, int64_t da) {
@@ -62,20 +72,42 @@ absl::Status ValidateSynthesisOptions(const SynthesisOptions& o) {
 }
 
 void TransitionBatch::Append(const TransitionBatch& other, int64_t max_transitions) {
-  const int64_t ds = observations.cols, da = actions.cols;
-  int64_t budget = max_transitions;
+  // Sized once, then each trajectory's rows (contiguous in `other`) copied as blocks.
+  int64_t added = 0;
+  size_t kept_trajectories = 0;
   for (const TrajectoryRecord& t : other.trajectories) {
-    if (budget <= 0) break;  // full: the rest of `other` is dropped
+    if (added >= max_transitions) break;  // full: the rest of `other` is dropped
+    added += std::min(t.length, max_transitions - added);
+    ++kept_trajectories;
+  }
+  const int64_t ds = observations.cols, da = actions.cols, base = size();
+  observations.rows = actions.rows = next_observations.rows = base + added;
+  observations.data.resize(static_cast<size_t>((base + added) * ds));
+  actions.data.resize(static_cast<size_t>((base + added) * da));
+  next_observations.data.resize(static_cast<size_t>((base + added) * ds));
+  rewards.resize(static_cast<size_t>(base + added));
+  terminals.resize(static_cast<size_t>(base + added));
+  timeouts.resize(static_cast<size_t>(base + added));
+  trajectories.reserve(trajectories.size() + kept_trajectories);
+  int64_t at = base, budget = max_transitions;
+  for (size_t i = 0; i < kept_trajectories; ++i) {
+    const TrajectoryRecord& t = other.trajectories[i];
     TrajectoryRecord record = t;
-    record.first_transition = size();
+    record.first_transition = at;
     record.length = std::min(t.length, budget);
-    for (int64_t k = 0; k < record.length; ++k) {
-      const int64_t src = t.first_transition + k;
-      PushTransition(*this, other.observations.row(src), other.actions.row(src),
-                     other.rewards[src], other.next_observations.row(src),
-                     other.terminals[src] != 0, k + 1 == record.length, ds, da);
+    const int64_t src = t.first_transition, n = record.length;
+    if (n > 0) {
+      std::memcpy(observations.row(at), other.observations.row(src), sizeof(float) * n * ds);
+      if (da > 0) std::memcpy(actions.row(at), other.actions.row(src), sizeof(float) * n * da);
+      std::memcpy(next_observations.row(at), other.next_observations.row(src),
+                  sizeof(float) * n * ds);
+      std::copy_n(other.rewards.begin() + src, n, rewards.begin() + at);
+      std::copy_n(other.terminals.begin() + src, n, terminals.begin() + at);
+      std::fill_n(timeouts.begin() + at, n, uint8_t{0});
+      if (terminals[at + n - 1] == 0) timeouts[at + n - 1] = 1;  // the (possibly new) last one
     }
-    budget -= record.length;
+    at += n;
+    budget -= n;
     trajectories.push_back(record);
   }
 }
@@ -167,7 +199,6 @@ absl::StatusOr<TransitionBatch> Synthesizer::RunJobFromStates(
   sample_options.cancel = cancel;
   RTDIFF_ASSIGN_OR_RETURN(FloatMatrix x, model_->Sample(conditions, sample_options));
 
-  TransitionBatch batch = EmptyBatch(ds, da);
   auto state_at = [&](int64_t r, int64_t column) { return x.row(r) + column * width; };
   if (layout.direction == Direction::kTransition) {
     std::vector<double> d_s, d_next;
@@ -180,8 +211,11 @@ absl::StatusOr<TransitionBatch> Synthesizer::RunJobFromStates(
       d_s = detector_->NormalizedDistance(s);
       d_next = detector_->NormalizedDistance(next);
     }
+    std::vector<TrajectoryRecord> records;
+    records.reserve(static_cast<size_t>(rows));
+    int64_t total = 0;
     for (int64_t r = 0; r < rows; ++r) {
-      TrajectoryRecord rec{job_index, job_seed, r / n, r % n, 1, batch.size(), -1.0f};
+      TrajectoryRecord rec{job_index, job_seed, r / n, r % n, 1, total, -1.0f};
       if (options_.ood_truncation) {
         const double worst = std::max(d_s[r], d_next[r]);
         if (worst > options_.dis_m) {
@@ -189,13 +223,19 @@ absl::StatusOr<TransitionBatch> Synthesizer::RunJobFromStates(
           rec.cut_distance = static_cast<float>(worst);
         }
       }
+      total += rec.length;
+      records.push_back(rec);
+    }
+    TransitionBatch batch = SizedBatch(ds, da, total);
+    for (int64_t r = 0; r < rows; ++r) {
+      const TrajectoryRecord& rec = records[static_cast<size_t>(r)];
       if (rec.length == 1) {
         const float* row = x.row(r);
-        PushTransition(batch, row, row + ds, row[ds + da], row + width, row[width + ds] > 0.5f,
-                       true, ds, da);
+        SetTransition(batch, rec.first_transition, row, row + ds, row[ds + da], row + width,
+                      row[width + ds] > 0.5f, true);
       }
-      batch.trajectories.push_back(rec);
     }
+    batch.trajectories = std::move(records);
     return batch;
   }
 
@@ -211,14 +251,23 @@ absl::StatusOr<TransitionBatch> Synthesizer::RunJobFromStates(
     distances = detector_->NormalizedDistance(generated);
   }
   const bool reverse = layout.direction == Direction::kReverse;
+  std::vector<TrajectoryRecord> records;
+  records.reserve(static_cast<size_t>(rows));
+  int64_t total = 0;
+  std::vector<double> d(static_cast<size_t>(horizon + 1), 0.0);  // d(s0) is not used
   for (int64_t r = 0; r < rows; ++r) {
-    TrajectoryRecord rec{job_index, job_seed, r / n, r % n, horizon, batch.size(), -1.0f};
+    TrajectoryRecord rec{job_index, job_seed, r / n, r % n, horizon, total, -1.0f};
     if (options_.ood_truncation) {
-      std::vector<double> d(static_cast<size_t>(horizon + 1), 0.0);  // d(s0) is not used
       std::copy_n(distances.begin() + r * horizon, horizon, d.begin() + 1);
       rec.length = TruncatedLength(d, options_.dis_m);
       if (rec.length < horizon) rec.cut_distance = static_cast<float>(d[rec.length + 1]);
     }
+    total += rec.length;
+    records.push_back(rec);
+  }
+  TransitionBatch batch = SizedBatch(ds, da, total);
+  for (int64_t r = 0; r < rows; ++r) {
+    const TrajectoryRecord& rec = records[static_cast<size_t>(r)];
     const bool s0_terminal = terminal[r / n] != 0;
     for (int64_t t = 0; t < rec.length; ++t) {
       // Time order: reverse emits i = l..1 (column i → column i−1); forward i = 0..l−1.
@@ -226,11 +275,11 @@ absl::StatusOr<TransitionBatch> Synthesizer::RunJobFromStates(
       const int64_t to = reverse ? from - 1 : from + 1;
       const float* col = state_at(r, from);
       const bool terminal_flag = reverse && from == 1 && s0_terminal;
-      PushTransition(batch, col, col + ds, col[ds + da], state_at(r, to), terminal_flag,
-                     t + 1 == rec.length, ds, da);
+      SetTransition(batch, rec.first_transition + t, col, col + ds, col[ds + da], state_at(r, to),
+                    terminal_flag, t + 1 == rec.length);
     }
-    batch.trajectories.push_back(rec);
   }
+  batch.trajectories = std::move(records);
   return batch;
 }
 

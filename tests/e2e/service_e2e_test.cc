@@ -28,7 +28,7 @@
 #include "absl/strings/str_cat.h"
 #include "client/synthesis_client.h"
 #include "common/synthetic_file.h"
-#include "tests/support/child_process.h"
+#include "common/child_process.h"
 #include "tests/support/probes.h"
 
 namespace rtdiff {
@@ -37,7 +37,6 @@ namespace {
 namespace fs = std::filesystem;
 using std::chrono::milliseconds;
 using std::chrono::seconds;
-using testing::ChildProcess;
 using testing::HealthStatus;
 using testing::HttpGet;
 using testing::kNotServing;

@@ -1,4 +1,4 @@
-#include "tests/support/child_process.h"
+#include "common/child_process.h"
 
 #include <fcntl.h>
 #include <poll.h>
@@ -11,7 +11,7 @@
 #include <sstream>
 #include <thread>
 
-namespace rtdiff::testing {
+namespace rtdiff {
 
 ChildProcess::ChildProcess(const std::string& binary, const std::vector<std::string>& args,
                            const std::string& stderr_path)
@@ -114,4 +114,4 @@ std::string ChildProcess::Stderr() const {
   return out.str();
 }
 
-}  // namespace rtdiff::testing
+}  // namespace rtdiff

@@ -1,18 +1,20 @@
-// ChildProcess: a program started by a test (fork + execv), its stdout on a pipe the test reads line
-// by line, its stderr in a file. The destructor kills (SIGKILL) and reaps it if it still runs, so
-// a failing test never leaves processes behind.
+// ChildProcess: a program started by this one (fork + execv), its stdout on a pipe read line by
+// line, its stderr in a file. The destructor kills (SIGKILL) and reaps it if it still runs, so a
+// failing test or an interrupted benchmark never leaves processes behind. Used by
+// `rtdiff bench service` and the end-to-end tests.
 //
 // Thread-safety: one thread per ChildProcess.
-#ifndef RTDIFF_TESTS_SUPPORT_CHILD_PROCESS_H_
-#define RTDIFF_TESTS_SUPPORT_CHILD_PROCESS_H_
+#ifndef RTDIFF_COMMON_CHILD_PROCESS_H_
+#define RTDIFF_COMMON_CHILD_PROCESS_H_
 
 #include <sys/types.h>
 
 #include <chrono>
+#include <cstdint>
 #include <string>
 #include <vector>
 
-namespace rtdiff::testing {
+namespace rtdiff {
 
 class ChildProcess {
  public:
@@ -46,6 +48,6 @@ class ChildProcess {
   std::string buffer_;
 };
 
-}  // namespace rtdiff::testing
+}  // namespace rtdiff
 
-#endif  // RTDIFF_TESTS_SUPPORT_CHILD_PROCESS_H_
+#endif  // RTDIFF_COMMON_CHILD_PROCESS_H_

@@ -1,0 +1,296 @@
+#include "bench/service_benchmark.h"
+
+#include <signal.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <filesystem>
+#include <memory>
+#include <regex>
+#include <thread>
+#include <utility>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "client/synthesis_client.h"
+#include "common/checkpoint.h"
+#include "common/child_process.h"
+#include "common/compute_threads.h"
+#include "common/rng.h"
+#include "common/status_macros.h"
+#include "common/synthesizer.h"
+
+namespace rtdiff {
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+using std::chrono::milliseconds;
+using std::chrono::seconds;
+
+double SecondsSince(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+std::string OwnDirectory() {
+  std::error_code error;
+  const fs::path self = fs::read_symlink("/proc/self/exe", error);
+  return error ? std::string(".") : self.parent_path().string();
+}
+
+// An untrained reverse-direction Maze2D-shaped checkpoint (obs 4, action 2, horizon 32) at `dir`.
+// time_dim 0 = DefaultTimeDim.
+absl::Status WriteUntrainedCheckpoint(const std::string& dir, int64_t width, int64_t depth,
+                                      int64_t time_dim, uint64_t seed) {
+  ModelSpec spec;
+  spec.env_name = "maze2d-umaze";
+  spec.layout = {Direction::kReverse, 4, 2, 32};
+  spec.net.width = width;
+  spec.net.depth = depth;
+  spec.net.time_dim = time_dim > 0 ? time_dim : DefaultTimeDim(spec.layout);
+  NormalizerStats stats;
+  stats.obs_mean = {2.0f, 2.0f, 0.0f, 0.0f};
+  stats.obs_std = {1.0f, 1.0f, 2.0f, 2.0f};
+  stats.action_mean = {0.0f, 0.0f};
+  stats.action_std = {0.7f, 0.7f};
+  stats.reward_std = 0.3f;
+  RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<DiffusionModel> model,
+                          DiffusionModel::Create(spec, stats, seed));
+  StatePool pool;
+  pool.states = FloatMatrix(1024, 4);
+  Rng rng(seed + 1);
+  for (float& v : pool.states.data) v = static_cast<float>(rng.Normal());
+  pool.terminal.assign(1024, 0);
+  return SaveCheckpoint(dir, *model, TrainSummary{}, pool, /*overwrite=*/false);
+}
+
+// A coordinator and its workers on loopback, stopped with SIGTERM when destroyed.
+class Cluster {
+ public:
+  static absl::StatusOr<std::unique_ptr<Cluster>> Start(const std::string& bin_dir,
+                                                        const std::string& repo,
+                                                        const std::string& work_dir, int workers,
+                                                        int threads) {
+    const std::string coordinator_bin = bin_dir + "/rtdiff-coordinator";
+    const std::string worker_bin = bin_dir + "/rtdiff-worker";
+    for (const std::string& bin : {coordinator_bin, worker_bin}) {
+      if (::access(bin.c_str(), X_OK) != 0) {
+        return absl::FailedPreconditionError(absl::StrCat(bin, ": not found or not executable"));
+      }
+    }
+    auto cluster = std::unique_ptr<Cluster>(new Cluster());
+    cluster->coordinator_ = std::make_unique<ChildProcess>(
+        coordinator_bin,
+        std::vector<std::string>{"--listen", "127.0.0.1:0", "--model-repo", repo},
+        work_dir + "/coordinator.log");
+    const std::string line = cluster->coordinator_->ReadLineStartingWith(
+        "rtdiff-coordinator listening on", seconds(60));
+    std::smatch m;
+    if (!std::regex_search(line, m, std::regex(R"((127\.0\.0\.1:\d+))"))) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "rtdiff-coordinator did not come up: ", cluster->coordinator_->Stderr()));
+    }
+    cluster->target_ = m[1].str();
+    for (int i = 0; i < workers; ++i) {
+      auto& w = cluster->workers_.emplace_back(std::make_unique<ChildProcess>(
+          worker_bin,
+          std::vector<std::string>{"--coordinator", cluster->target_, "--threads",
+                                   std::to_string(threads), "--slots", "1", "--cache-dir",
+                                   absl::StrCat(work_dir, "/cache-", i), "--worker-id",
+                                   absl::StrCat("bench-", i)},
+          absl::StrCat(work_dir, "/worker-", i, ".log")));
+      if (w->ReadLineStartingWith("rtdiff-worker", seconds(60)).find("registered") ==
+          std::string::npos) {
+        return absl::FailedPreconditionError(
+            absl::StrCat("rtdiff-worker ", i, " did not register: ", w->Stderr()));
+      }
+    }
+    return cluster;
+  }
+
+  ~Cluster() {
+    for (auto& w : workers_) w->Signal(SIGTERM);
+    for (auto& w : workers_) w->Wait(seconds(10));
+    if (coordinator_ != nullptr) {
+      coordinator_->Signal(SIGTERM);
+      coordinator_->Wait(seconds(10));
+    }
+  }
+
+  const std::string& target() const { return target_; }
+
+ private:
+  Cluster() = default;
+  std::unique_ptr<ChildProcess> coordinator_;
+  std::vector<std::unique_ptr<ChildProcess>> workers_;
+  std::string target_;
+};
+
+bool SameBatch(const TransitionBatch& a, const TransitionBatch& b) {
+  if (a.observations.data != b.observations.data || a.actions.data != b.actions.data ||
+      a.rewards != b.rewards || a.next_observations.data != b.next_observations.data ||
+      a.terminals != b.terminals || a.timeouts != b.timeouts ||
+      a.trajectories.size() != b.trajectories.size()) {
+    return false;
+  }
+  for (size_t i = 0; i < a.trajectories.size(); ++i) {
+    const TrajectoryRecord &x = a.trajectories[i], &y = b.trajectories[i];
+    if (std::tie(x.job, x.job_seed, x.state_index, x.noise_index, x.length, x.first_transition) !=
+        std::tie(y.job, y.job_seed, y.state_index, y.noise_index, y.length, y.first_transition)) {
+      return false;
+    }
+  }
+  return true;
+}
+
+// Removes the scratch directory however the benchmark ends.
+struct ScratchDir {
+  std::string path;
+  ~ScratchDir() {
+    std::error_code ignored;
+    fs::remove_all(path, ignored);
+  }
+};
+
+}  // namespace
+
+absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions& options) {
+  ServiceBenchResult result;
+  ServiceBenchOptions& o = result.options;
+  o = options;
+  if (o.workers < 1) return absl::InvalidArgumentError("workers must be >= 1");
+  if (o.threads < 0) return absl::InvalidArgumentError("threads must be >= 0 (0 = automatic)");
+  if (o.num_transitions < 1) return absl::InvalidArgumentError("num_transitions must be >= 1");
+  if (o.sampling_steps < 1) return absl::InvalidArgumentError("sampling_steps must be >= 1");
+  if (o.stream_transitions < 1) {
+    return absl::InvalidArgumentError("stream_transitions must be >= 1");
+  }
+  const int cores = std::max(1u, std::thread::hardware_concurrency());
+  if (o.threads == 0) o.threads = std::max(1, cores / o.workers);
+  if (o.bin_dir.empty()) o.bin_dir = OwnDirectory();
+
+  ScratchDir scratch{(fs::temp_directory_path() / absl::StrCat("rtdiff-bench-service-", ::getpid()))
+                         .string()};
+  fs::remove_all(scratch.path);
+  fs::create_directories(scratch.path + "/repo");
+  const std::string e2e_dir = scratch.path + "/repo/e2e/1";
+  if (o.model.empty()) {
+    RTDIFF_RETURN_IF_ERROR(WriteUntrainedCheckpoint(e2e_dir, 1024, 6, 0, o.seed));
+    result.model = "untrained W1024 depth 6 (Maze2D dims, horizon 32)";
+  } else {
+    std::error_code error;
+    fs::create_directories(fs::path(e2e_dir).parent_path());
+    fs::copy(o.model, e2e_dir, fs::copy_options::recursive, error);
+    if (error) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("model ", o.model, ": cannot copy: ", error.message()));
+    }
+    result.model = o.model;
+  }
+  RTDIFF_RETURN_IF_ERROR(WriteUntrainedCheckpoint(scratch.path + "/repo/stream/1", 16, 0, 16, o.seed));
+
+  // 1. In-process, with as many compute threads as the workers have together.
+  RTDIFF_RETURN_IF_ERROR(ConfigureComputeThreads(o.threads * o.workers));
+  RTDIFF_ASSIGN_OR_RETURN(Checkpoint checkpoint, LoadCheckpoint(e2e_dir));
+  SynthesisOptions synthesis;
+  synthesis.sampling_steps = o.sampling_steps;
+  synthesis.ood_truncation =
+      std::find(checkpoint.extra_files.begin(), checkpoint.extra_files.end(), kOodDetectorFile) !=
+          checkpoint.extra_files.end() &&
+      !o.model.empty();
+  result.ood_truncation = synthesis.ood_truncation;
+  const int64_t obs_dim = checkpoint.model->spec().layout.obs_dim;
+  const int64_t action_dim = checkpoint.model->spec().layout.action_dim;
+  RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<Synthesizer> synthesizer,
+                          MakeSynthesizer(std::move(checkpoint), synthesis));
+  auto start = Clock::now();
+  RTDIFF_ASSIGN_OR_RETURN(TransitionBatch local,
+                          synthesizer->Synthesize(o.num_transitions, o.seed, nullptr, nullptr));
+  result.inprocess_seconds = SecondsSince(start);
+
+  // 2. The same request through the service.
+  RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<Cluster> cluster,
+                          Cluster::Start(o.bin_dir, scratch.path + "/repo", scratch.path,
+                                         o.workers, o.threads));
+  RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<SynthesisClient> client,
+                          SynthesisClient::Create(cluster->target()));
+  RemoteSynthesisRequest request;
+  request.model = "e2e";
+  request.num_transitions = o.num_transitions;
+  request.seed = o.seed;
+  request.options = synthesis;
+  TransitionBatch remote;
+  remote.observations = FloatMatrix(0, obs_dim);
+  remote.actions = FloatMatrix(0, action_dim);
+  remote.next_observations = FloatMatrix(0, obs_dim);
+  start = Clock::now();
+  double first_batch = -1;
+  RTDIFF_ASSIGN_OR_RETURN(
+      RemoteSynthesisSummary summary,
+      client->Synthesize(
+          request,
+          [&](const TransitionBatch& run, int64_t) {
+            if (first_batch < 0) first_batch = SecondsSince(start);
+            remote.Append(run, run.size());
+            return absl::OkStatus();
+          },
+          milliseconds(3600 * 1000)));
+  result.e2e_seconds = SecondsSince(start);
+  result.first_batch_ms = first_batch * 1e3;
+  if (summary.transitions != o.num_transitions) {
+    return absl::InternalError(absl::StrCat("the service returned ", summary.transitions,
+                                            " transitions, expected ", o.num_transitions));
+  }
+  result.e2e_over_inprocess = result.inprocess_seconds / result.e2e_seconds;
+  result.inprocess_transitions_per_s = o.num_transitions / result.inprocess_seconds;
+  result.e2e_transitions_per_s = o.num_transitions / result.e2e_seconds;
+  if (o.workers == 1) result.identical = SameBatch(local, remote);
+
+  // 3. Streaming: a trivially fast job, many transitions. First the job alone, in this process
+  // (what the workers' share of the stream costs without any transport).
+  RTDIFF_ASSIGN_OR_RETURN(Checkpoint stream_checkpoint,
+                          LoadCheckpoint(scratch.path + "/repo/stream/1"));
+  SynthesisOptions stream_options;
+  stream_options.sampling_steps = 1;
+  stream_options.ood_truncation = false;
+  stream_options.states_per_job = 512;
+  stream_options.noise_control = false;
+  RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<Synthesizer> stream_synthesizer,
+                          MakeSynthesizer(std::move(stream_checkpoint), stream_options));
+  int64_t job_transitions = 0;
+  start = Clock::now();
+  for (int64_t job = 0; job_transitions < std::min<int64_t>(o.stream_transitions, 2000000); ++job) {
+    RTDIFF_ASSIGN_OR_RETURN(TransitionBatch batch,
+                            stream_synthesizer->RunJob(o.seed, job, nullptr));
+    job_transitions += batch.size();
+  }
+  result.stream_job_transitions_per_s = job_transitions / SecondsSince(start);
+
+  RemoteSynthesisRequest stream;
+  stream.model = "stream";
+  stream.num_transitions = o.stream_transitions;
+  stream.seed = o.seed;
+  stream.options = stream_options;
+  int64_t received = 0;
+  start = Clock::now();
+  RTDIFF_RETURN_IF_ERROR(client
+                             ->Synthesize(
+                                 stream,
+                                 [&](const TransitionBatch& run, int64_t) {
+                                   received += run.size();
+                                   ++result.stream_messages;
+                                   return absl::OkStatus();
+                                 },
+                                 milliseconds(3600 * 1000))
+                             .status());
+  result.stream_seconds = SecondsSince(start);
+  if (received != o.stream_transitions) {
+    return absl::InternalError(absl::StrCat("the stream delivered ", received,
+                                            " transitions, expected ", o.stream_transitions));
+  }
+  result.stream_transitions_per_s = received / result.stream_seconds;
+  return result;
+}
+
+}  // namespace rtdiff

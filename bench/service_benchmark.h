@@ -1,0 +1,73 @@
+// Service benchmark (issue 5, docs/performance.md): what distribution costs. One
+// RunServiceBenchmark call, in one process tree and one run, measures:
+//   1. In-process: the Synthesizer in this process synthesizes `num_transitions` from the
+//      checkpoint (its request seed and options), with `threads` × `workers` compute threads.
+//   2. End to end: the same request through an rtdiff-coordinator and `workers` rtdiff-worker
+//      processes (each with `threads` compute threads, one slot) started on loopback, received
+//      by the C++ SynthesisClient in this process.
+//      e2e_over_inprocess = in-process seconds / end-to-end seconds (1 = distribution is free).
+//      first_batch_ms is the time from the request to its first transitions at the client.
+//      With one worker the two runs use the same threads, so their outputs must be bit-identical
+//      (`identical`); with several, in-process sampling uses BLAS threads where the workers run
+//      jobs side by side, and outputs differ in rounding (identical is unset).
+//   3. Streaming: a trivially fast job (width and embedding 16, no residual block, 1 Heun step, no
+//      noise control, 512 states × 8 noises × 32 transitions = 131,072 transitions per job) through the same coordinator and
+//      workers, `stream_transitions` in one request: transitions per second at the client, i.e.
+//      the two hops (worker → coordinator → client) and the wire format, not the sampler. The
+//      same jobs are also run in this process alone (stream_job_transitions_per_s) to show what
+//      the job itself costs.
+// The checkpoint is `model` (a trained one, with its OOD detector when it has one) or, when empty,
+// an untrained one of the CPU default size (W 1024, depth 6, Maze2D dims, horizon 32) sampled
+// without the detector. Processes are started from `bin_dir` (default: next to this program) and
+// stopped (SIGTERM) before returning; scratch files live in a temporary directory removed after.
+// This is a measurement tool, not a test: nothing here asserts a speed.
+//
+// Thread-safety: one benchmark at a time per process (it sets the process's compute threads).
+#ifndef RTDIFF_BENCH_SERVICE_BENCHMARK_H_
+#define RTDIFF_BENCH_SERVICE_BENCHMARK_H_
+
+#include <cstdint>
+#include <optional>
+#include <string>
+
+#include "absl/status/statusor.h"
+
+namespace rtdiff {
+
+struct ServiceBenchOptions {
+  std::string model;              // checkpoint directory; "" = an untrained default-size one
+  int workers = 1;                // rtdiff-worker processes (>= 1)
+  int threads = 0;                // compute threads per worker; 0 = cores / workers (at least 1)
+  int64_t num_transitions = 100000;
+  int64_t sampling_steps = 32;    // Heun steps of the end-to-end request
+  uint64_t seed = 1;
+  int64_t stream_transitions = 20000000;
+  std::string bin_dir;            // where rtdiff-coordinator and rtdiff-worker are; "" = ours
+};
+
+struct ServiceBenchResult {
+  ServiceBenchOptions options;    // with the defaults resolved
+  std::string model;              // what was sampled ("untrained W1024 depth 6" or the directory)
+  bool ood_truncation = false;
+  double inprocess_seconds = 0;
+  double e2e_seconds = 0;
+  double e2e_over_inprocess = 0;
+  double first_batch_ms = 0;
+  double inprocess_transitions_per_s = 0;
+  double e2e_transitions_per_s = 0;
+  std::optional<bool> identical;  // set with one worker (same threads on both sides)
+  double stream_job_transitions_per_s = 0;  // the stream's jobs run in this process, no transport
+  double stream_seconds = 0;
+  double stream_transitions_per_s = 0;
+  int64_t stream_messages = 0;    // client-side batches received in the streaming run
+};
+
+// Runs the three measurements. INVALID_ARGUMENT naming the option when one is out of range;
+// FAILED_PRECONDITION when a binary is missing or a process does not come up (its stderr quoted);
+// otherwise the first error of a run.
+[[nodiscard]] absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(
+    const ServiceBenchOptions& options);
+
+}  // namespace rtdiff
+
+#endif  // RTDIFF_BENCH_SERVICE_BENCHMARK_H_
