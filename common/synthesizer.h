@@ -54,7 +54,7 @@ struct SynthesisOptions {
 struct TrajectoryRecord {
   int64_t job = 0;
   uint64_t job_seed = 0;
-  int64_t state_index = 0;  // pool row (or index into the explicit states)
+  int64_t state_index = 0;  // which of the job's K initial states (0..K−1)
   int64_t noise_index = 0;  // 0..n−1
   int64_t length = 0;       // transitions kept (after truncation and the exact-N cut)
   int64_t first_transition = 0;  // offset of its first transition in the batch
