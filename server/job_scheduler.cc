@@ -215,9 +215,14 @@ void JobScheduler::Advance(Request& r, Effects& fx) {
     }
   }
   if (r.state != RequestState::kActive) return;
-  const int64_t per_job = r.spec.max_transitions_per_job();
+  // A pending job is expected to yield what this request's completed jobs yielded on average
+  // (at least 1), or K·n·L before any completed. With OOD truncation a job yields far less than
+  // K·n·L, and counting pending jobs at the maximum would keep only one or two in flight.
+  const int64_t per_job =
+      r.jobs_done == 0 ? r.spec.max_transitions_per_job()
+                       : std::max<int64_t>(1, (r.yield_done + r.jobs_done - 1) / r.jobs_done);
   while (r.next_job < r.acked + options_.window) {
-    // Stop once the jobs in hand could already reach N (they may fall short: then more follow).
+    // Stop once the jobs in hand are expected to reach N (if they fall short, more follow).
     int64_t reachable = r.delivered;
     for (const auto& [index, job] : r.jobs) {
       reachable += job.state == JobState::kDone ? job.result.size() : per_job;
@@ -501,6 +506,8 @@ void JobScheduler::OnResult(WorkerSession session, const v1::JobResultChunk& chu
       EndAttempt(chunk.job_id());
       job->state = JobState::kDone;
       job->sampler_steps = chunk.sampler_steps();
+      ++r->jobs_done;
+      r->yield_done += job->result.size();
       if (options_.metrics != nullptr) {
         options_.metrics->JobEnded(JobOutcome::kCompleted);
         options_.metrics->SamplerSteps(chunk.sampler_steps());

@@ -189,6 +189,8 @@ class JobScheduler {
     std::deque<RequestOutput> outbox;
     int64_t delivered = 0;      // transitions
     int64_t barren_run = 0;     // consecutive jobs without a transition
+    int64_t jobs_done = 0;      // jobs completed (delivered or waiting), for the yield estimate
+    int64_t yield_done = 0;     // their transitions, before the cut at N
     bool summary_taken = false;
     v1::SynthesisSummary summary;
   };

@@ -160,13 +160,20 @@ int main(int argc, char** argv) {
   absl::StatusOr<std::unique_ptr<rtdiff::WorkerMetrics>> metrics =
       rtdiff::WorkerMetrics::Create(metrics_listen);
   if (!metrics.ok()) return Fail(absl::StrCat("--metrics-listen: ", metrics.status().message()));
+  if (!metrics_listen.empty()) {
+    std::printf("metrics on %s:%d\n", metrics_listen.substr(0, metrics_listen.rfind(':')).c_str(),
+                (*metrics)->listening_port());
+  }
   std::unique_ptr<rtdiff::HealthServer> health;
   if (!health_listen.empty()) {
     absl::StatusOr<std::unique_ptr<rtdiff::HealthServer>> started =
         rtdiff::HealthServer::Start(health_listen);
     if (!started.ok()) return Fail(absl::StrCat("--health-listen: ", started.status().message()));
     health = std::move(started).value();
+    std::printf("health on %s:%d\n", health_listen.substr(0, health_listen.rfind(':')).c_str(),
+                health->port());
   }
+  std::fflush(stdout);
 
   std::shared_ptr<grpc::Channel> channel = rtdiff::MakeCoordinatorChannel(coordinator);
   rtdiff::CheckpointCache::Options cache_options;

@@ -155,21 +155,26 @@ class ServiceE2eTest : public ::testing::Test {
     std::string cache_dir;
   };
 
-  // Starts an rtdiff-worker (1 compute thread, 1 slot) and waits until it has registered.
+  // Starts an rtdiff-worker (1 compute thread, 1 slot) and waits until it has registered; its
+  // metrics and health ports are the ones it prints (it binds port 0).
   Worker& StartWorker() {
     Worker& w = *workers_.emplace_back(std::make_unique<Worker>());
-    w.metrics_port = testing::FreePort();
-    w.health_port = testing::FreePort();
     const int n = ++processes_;
     w.cache_dir = Path(absl::StrCat("cache-", n));
     w.process = std::make_unique<ChildProcess>(
         kBin + "rtdiff-worker",
         std::vector<std::string>{"--coordinator", target_, "--threads", "1", "--slots", "1",
-                                 "--cache-dir", w.cache_dir, "--worker-id",
-                                 absl::StrCat("w", n), "--metrics-listen",
-                                 absl::StrCat("127.0.0.1:", w.metrics_port), "--health-listen",
-                                 absl::StrCat("127.0.0.1:", w.health_port)},
+                                 "--cache-dir", w.cache_dir, "--worker-id", absl::StrCat("w", n),
+                                 "--metrics-listen", "127.0.0.1:0", "--health-listen",
+                                 "127.0.0.1:0"},
         Path(absl::StrCat("worker-", n, ".log")));
+    std::smatch m;
+    const std::string metrics = w.process->ReadLineStartingWith("metrics on", seconds(30));
+    EXPECT_TRUE(std::regex_search(metrics, m, std::regex(R"(:(\d+)$)"))) << w.process->Stderr();
+    w.metrics_port = m.empty() ? 0 : std::stoi(m[1].str());
+    const std::string health = w.process->ReadLineStartingWith("health on", seconds(30));
+    EXPECT_TRUE(std::regex_search(health, m, std::regex(R"(:(\d+)$)"))) << w.process->Stderr();
+    w.health_port = m.empty() ? 0 : std::stoi(m[1].str());
     const std::string line = w.process->ReadLineStartingWith("rtdiff-worker", seconds(30));
     EXPECT_NE(line.find("registered with " + target_), std::string::npos)
         << line << "; stderr: " << w.process->Stderr();

@@ -11,4 +11,4 @@ rtdiff_cc_test(NAME worker_registry_test SRCS worker_registry_test.cc DEPS rtdif
 rtdiff_cc_test(NAME synthesis_request_test SRCS synthesis_request_test.cc DEPS rtdiff_server)
 rtdiff_cc_test(NAME listen_address_test SRCS listen_address_test.cc DEPS rtdiff_server)
 rtdiff_cc_test(NAME coordinator_test SRCS coordinator_test.cc
-  DEPS rtdiff_server rtdiff_server_testing TIMEOUT 300)
+  DEPS rtdiff_server rtdiff_server_testing rtdiff_test_support TIMEOUT 300)

@@ -3,12 +3,8 @@
 // (threads in this test) that run a real Synthesizer on a tiny checkpoint.
 #include "server/coordinator.h"
 
-#include <arpa/inet.h>
-#include <grpcpp/generic/generic_stub.h>
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -26,6 +22,7 @@
 #include "rtdiff/v1/synthesis.grpc.pb.h"
 #include "rtdiff/v1/worker.grpc.pb.h"
 #include "tests/server/test_checkpoint.h"
+#include "tests/support/probes.h"
 
 namespace rtdiff::server {
 namespace {
@@ -34,60 +31,14 @@ namespace fs = std::filesystem;
 using std::chrono::milliseconds;
 using std::chrono::seconds;
 
-constexpr int kServing = 1, kNotServing = 2;
+using rtdiff::testing::HealthStatus;
+using rtdiff::testing::HttpGet;
+using rtdiff::testing::kNotServing;
+using rtdiff::testing::kServing;
+using rtdiff::testing::WaitFor;
 
 std::chrono::system_clock::time_point In(milliseconds d) {
   return std::chrono::system_clock::now() + d;
-}
-
-// Polls `condition` for up to 10 s.
-bool WaitFor(const std::function<bool()>& condition) {
-  for (int i = 0; i < 1000; ++i) {
-    if (condition()) return true;
-    std::this_thread::sleep_for(milliseconds(10));
-  }
-  return condition();
-}
-
-// grpc.health.v1.Health/Check by hand (no generated health stubs ship with Debian's gRPC): the
-// request is field 1 (service, string), the response field 1 (status, enum).
-int HealthStatus(const std::shared_ptr<grpc::Channel>& channel, const std::string& service) {
-  grpc::GenericStub stub(channel);
-  grpc::ClientContext context;
-  context.set_deadline(In(seconds(5)));
-  std::string bytes;
-  if (!service.empty()) bytes = absl::StrCat("\x0a", std::string(1, static_cast<char>(service.size())), service);
-  grpc::Slice slice(bytes);
-  grpc::ByteBuffer request(&slice, 1), response;
-  std::promise<grpc::Status> done;
-  stub.UnaryCall(&context, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &request,
-                 &response, [&done](grpc::Status s) { done.set_value(std::move(s)); });
-  const grpc::Status status = done.get_future().get();
-  if (!status.ok()) return -static_cast<int>(status.error_code());
-  std::vector<grpc::Slice> slices;
-  (void)response.Dump(&slices);
-  std::string out;
-  for (const grpc::Slice& s : slices) out.append(reinterpret_cast<const char*>(s.begin()), s.size());
-  return out.size() >= 2 && out[0] == 0x08 ? out[1] : 0;
-}
-
-std::string HttpGet(int port, const std::string& path) {
-  const int fd = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in address{};
-  address.sin_family = AF_INET;
-  address.sin_port = htons(static_cast<uint16_t>(port));
-  inet_pton(AF_INET, "127.0.0.1", &address.sin_addr);
-  if (connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)) != 0) {
-    close(fd);
-    return "";
-  }
-  const std::string request = absl::StrCat("GET ", path, " HTTP/1.1\r\nHost: x\r\n\r\n");
-  (void)!write(fd, request.data(), request.size());
-  std::string response;
-  char buffer[4096];
-  for (ssize_t n; (n = read(fd, buffer, sizeof(buffer))) > 0;) response.append(buffer, n);
-  close(fd);
-  return response;
 }
 
 // A worker: registers, then runs every assigned job inline with `synthesizer` (one slot).
@@ -230,8 +181,8 @@ class CoordinatorTest : public ::testing::Test {
     ASSERT_TRUE(coordinator.ok()) << coordinator.status();
     coordinator_ = std::move(coordinator).value();
     ASSERT_GT(coordinator_->port(), 0);
-    channel_ = grpc::CreateChannel(absl::StrCat("127.0.0.1:", coordinator_->port()),
-                                   grpc::InsecureChannelCredentials());
+    target_ = absl::StrCat("127.0.0.1:", coordinator_->port());
+    channel_ = grpc::CreateChannel(target_, grpc::InsecureChannelCredentials());
     synthesis_ = v1::SynthesisService::NewStub(channel_);
   }
 
@@ -303,7 +254,7 @@ class CoordinatorTest : public ::testing::Test {
     return out;
   }
 
-  std::string repo_, model_dir_;
+  std::string repo_, model_dir_, target_;
   std::unique_ptr<Synthesizer> synthesizer_;
   std::unique_ptr<Coordinator> coordinator_;
   std::shared_ptr<grpc::Channel> channel_;
@@ -313,16 +264,16 @@ class CoordinatorTest : public ::testing::Test {
 
 TEST_F(CoordinatorTest, HealthIsServingOnlyWhileAWorkerIsConnected) {
   StartCoordinator();
-  EXPECT_EQ(HealthStatus(channel_, kSynthesisServiceName), kNotServing);
-  EXPECT_EQ(HealthStatus(channel_, ""), kNotServing);
+  EXPECT_EQ(HealthStatus(target_, kSynthesisServiceName), kNotServing);
+  EXPECT_EQ(HealthStatus(target_, ""), kNotServing);
   FakeWorker& worker = AddWorker(FakeWorker::Behavior::kHoldJobs);
-  EXPECT_TRUE(WaitFor([&] { return HealthStatus(channel_, kSynthesisServiceName) == kServing; }));
-  EXPECT_EQ(HealthStatus(channel_, ""), kServing);
+  EXPECT_TRUE(WaitFor([&] { return HealthStatus(target_, kSynthesisServiceName) == kServing; }));
+  EXPECT_EQ(HealthStatus(target_, ""), kServing);
   EXPECT_TRUE(coordinator_->serving());
   worker.Stop();  // the last worker leaves
   EXPECT_TRUE(
-      WaitFor([&] { return HealthStatus(channel_, kSynthesisServiceName) == kNotServing; }));
-  EXPECT_EQ(HealthStatus(channel_, ""), kNotServing);
+      WaitFor([&] { return HealthStatus(target_, kSynthesisServiceName) == kNotServing; }));
+  EXPECT_EQ(HealthStatus(target_, ""), kNotServing);
 }
 
 TEST_F(CoordinatorTest, ASilentWorkerIsDroppedAfterThreeHeartbeatIntervals) {

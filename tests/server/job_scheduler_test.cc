@@ -215,13 +215,17 @@ TEST_F(JobSchedulerTest, CutsTheLastJobToExactlyNAsTransitionBatchAppendDoes) {
   EXPECT_EQ(s->GetStats().running_jobs, 0);
 }
 
-TEST_F(JobSchedulerTest, CreatesOnlyJobsThatCouldBeNeeded) {
+TEST_F(JobSchedulerTest, CreatesJobsByTheYieldSoFar) {
   auto s = Make();
   auto w = AddWorker(*s, 1, 8);
   Add(*s, Spec(25));  // one job of at most 30 might suffice
   EXPECT_EQ(w->Assigned().size(), 1u);
-  Complete(*s, 1, "r-1/0/1", JobOutput(0, kTen));  // it did not: 15 to go
-  EXPECT_EQ(w->Assigned().size(), 2u);
+  // It yielded 10: 15 to go at an expected 10 per job, so two more run side by side.
+  Complete(*s, 1, "r-1/0/1", JobOutput(0, kTen));
+  EXPECT_EQ(w->Assigned().size(), 3u);
+  // Job 1 yields 10 too: 20 in hand plus the one running is expected to reach 25.
+  Complete(*s, 1, "r-1/1/1", JobOutput(1, kTen));
+  EXPECT_EQ(w->Assigned().size(), 3u);
 }
 
 TEST_F(JobSchedulerTest, RetriesALostWorkersJobElsewhereAndDiscardsItsPartialResult) {

@@ -13,5 +13,5 @@ rtdiff_cc_test(NAME checkpoint_cache_test SRCS checkpoint_cache_test.cc
 rtdiff_cc_test(NAME coordinator_session_test SRCS coordinator_session_test.cc
   DEPS rtdiff_worker_lib rtdiff_worker_test_support)
 rtdiff_cc_test(NAME worker_main_test SRCS worker_main_test.cc
-  DEPS rtdiff_worker_lib rtdiff_worker_test_support)
+  DEPS rtdiff_worker_lib rtdiff_worker_test_support rtdiff_test_support)
 add_dependencies(worker_main_test rtdiff-worker)

@@ -1,0 +1,140 @@
+# rtdiff-worker: stateless compute. Each worker dials the coordinator, registers its slots,
+# fetches checkpoints by digest into its cache and runs synthesis jobs. Scale with
+#   kubectl scale deployment/rtdiff-worker --replicas=N
+apiVersion: apps/v1
+kind: Deployment
+metadata:
+  name: rtdiff-worker
+  labels:
+    app.kubernetes.io/name: rtdiff
+    app.kubernetes.io/component: worker
+spec:
+  replicas: 3   # N workers
+  strategy:
+    type: RollingUpdate
+    rollingUpdate:
+      # Keep the capacity during a rollout: a new worker must be registered (ready) before an
+      # old one stops. A stopped worker's unfinished jobs are re-run elsewhere by the coordinator.
+      maxUnavailable: 0
+      maxSurge: 1
+  selector:
+    matchLabels:
+      app.kubernetes.io/name: rtdiff
+      app.kubernetes.io/component: worker
+  template:
+    metadata:
+      labels:
+        app.kubernetes.io/name: rtdiff
+        app.kubernetes.io/component: worker
+      annotations:
+        prometheus.io/scrape: "true"
+        prometheus.io/port: "8080"
+        prometheus.io/path: /metrics
+    spec:
+      # SIGTERM: the worker cancels its jobs (within one sampling step) and leaves; the
+      # coordinator re-queues them at once.
+      terminationGracePeriodSeconds: 30
+      securityContext:
+        runAsNonRoot: true
+        runAsUser: 10001
+        runAsGroup: 10001
+        fsGroup: 10001
+        seccompProfile:
+          type: RuntimeDefault
+      # Spread workers over nodes when possible (not required: a small cluster still schedules).
+      topologySpreadConstraints:
+        - maxSkew: 1
+          topologyKey: kubernetes.io/hostname
+          whenUnsatisfiable: ScheduleAnyway
+          labelSelector:
+            matchLabels:
+              app.kubernetes.io/name: rtdiff
+              app.kubernetes.io/component: worker
+      containers:
+        - name: worker
+          image: rtdiff:0.1.0   # replaced by the `images:` entry of kustomization.yaml
+          imagePullPolicy: IfNotPresent
+          args:
+            - rtdiff-worker
+            - --coordinator=rtdiff-coordinator:50051
+            # threads x slots = the CPU limit below (2 x 1 = 2). Keep them in step when changing
+            # either. --threads 0 would mean every core the container can see (the node's, not
+            # the cgroup CPU quota), i.e. heavy throttling. All workers should use the same
+            # --threads: synthesized transitions depend on it, and with equal settings a request
+            # is bit-identical whichever workers ran its jobs.
+            - --threads=2
+            - --slots=1
+            - --cache-dir=/var/cache/rtdiff
+            - --health-listen=0.0.0.0:50052
+            - --metrics-listen=0.0.0.0:8080
+            # The pod name: stable across container restarts, so a restarted worker replaces its
+            # old registration at once instead of waiting for the heartbeat timeout.
+            - --worker-id=$(POD_NAME)
+          env:
+            - name: POD_NAME
+              valueFrom:
+                fieldRef:
+                  fieldPath: metadata.name
+            # OpenBLAS starts its thread pool when the library loads, before main(), sized to the
+            # node's cores; this sizes it to the CPU limit instead. The worker then sets the
+            # thread count to --threads itself.
+            - name: OPENBLAS_NUM_THREADS
+              value: "2"
+          ports:
+            - name: health
+              containerPort: 50052
+            - name: metrics
+              containerPort: 8080
+          # Readiness: gRPC health on "" = SERVING while registered with the coordinator. Nothing
+          # routes traffic to workers (they dial out); readiness gates the rollout above and
+          # shows which workers are registered.
+          readinessProbe:
+            grpc:
+              port: 50052   # grpc probes take a port number, not a name
+              service: ""
+            periodSeconds: 5
+            timeoutSeconds: 3
+            failureThreshold: 2
+          # Liveness: a TCP connect to the health port, NOT gRPC health. A worker is NOT_SERVING
+          # whenever the coordinator is unreachable (e.g. while it restarts), and restarting the
+          # worker cannot fix that; it reconnects by itself. Under a gRPC liveness probe a long
+          # coordinator outage would push every worker into CrashLoopBackOff, whose back-off
+          # (up to 5 minutes) would then delay recovery.
+          livenessProbe:
+            tcpSocket:
+              port: 50052
+            initialDelaySeconds: 5
+            periodSeconds: 10
+            timeoutSeconds: 3
+            failureThreshold: 3
+          resources:
+            # requests == limits: Guaranteed QoS, so the static CPU manager policy (if enabled)
+            # can pin whole cores. Measured here with a tiny model: ~170-190 MB resident; real
+            # checkpoints (width 1024, depth 6) and K x n = 256 noises per job need more: measure
+            # and adjust.
+            requests:
+              cpu: "2"
+              memory: 2Gi
+            limits:
+              cpu: "2"
+              memory: 2Gi
+          securityContext:
+            allowPrivilegeEscalation: false
+            readOnlyRootFilesystem: true   # writes go to the cache volume and /tmp only
+            capabilities:
+              drop: ["ALL"]
+          volumeMounts:
+            - name: cache
+              mountPath: /var/cache/rtdiff
+            - name: tmp
+              mountPath: /tmp
+      volumes:
+        # Checkpoint cache, one per pod (a fresh pod fetches what it needs from the coordinator).
+        # Files count against the node's ephemeral storage; past sizeLimit the pod is evicted, so
+        # leave room for every model version the workers may be asked to run.
+        - name: cache
+          emptyDir:
+            sizeLimit: 8Gi
+        - name: tmp
+          emptyDir:
+            sizeLimit: 64Mi
