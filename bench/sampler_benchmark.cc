@@ -241,6 +241,7 @@ ModelSpec BenchSpec(const SamplerBenchOptions& o) {
   spec.layout.horizon = o.horizon;
   spec.net.width = o.width;
   spec.net.depth = o.depth;
+  spec.net.time_dim = DefaultTimeDim(spec.layout);  // what `rtdiff train` builds
   return spec;
 }
 
