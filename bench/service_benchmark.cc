@@ -1,6 +1,7 @@
 #include "bench/service_benchmark.h"
 
 #include <signal.h>
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -119,6 +120,12 @@ class Cluster {
   }
 
   const std::string& target() const { return target_; }
+  double CoordinatorCpuSeconds() const { return coordinator_->CpuSeconds(); }
+  double WorkersCpuSeconds() const {
+    double total = 0;
+    for (const auto& w : workers_) total += w->CpuSeconds();
+    return total;
+  }
 
  private:
   Cluster() = default;
@@ -126,6 +133,13 @@ class Cluster {
   std::vector<std::unique_ptr<ChildProcess>> workers_;
   std::string target_;
 };
+
+double ProcessCpuSeconds() {
+  rusage usage{};
+  ::getrusage(RUSAGE_SELF, &usage);
+  auto seconds = [](const timeval& t) { return t.tv_sec + t.tv_usec * 1e-6; };
+  return seconds(usage.ru_utime) + seconds(usage.ru_stime);
+}
 
 bool SameBatch(const TransitionBatch& a, const TransitionBatch& b) {
   if (a.observations.data != b.observations.data || a.actions.data != b.actions.data ||
@@ -220,12 +234,28 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
   request.num_transitions = o.num_transitions;
   request.seed = o.seed;
   request.options = synthesis;
+  // A cold request first (one transition: the workers fetch, verify and load the checkpoint),
+  // then the timed one on warm workers, as a running service would see it.
+  RemoteSynthesisRequest warm_up = request;
+  warm_up.num_transitions = 1;
+  double first_batch = -1;
+  start = Clock::now();
+  RTDIFF_RETURN_IF_ERROR(client
+                             ->Synthesize(
+                                 warm_up,
+                                 [&](const TransitionBatch&, int64_t) {
+                                   if (first_batch < 0) first_batch = SecondsSince(start);
+                                   return absl::OkStatus();
+                                 },
+                                 milliseconds(3600 * 1000))
+                             .status());
+  result.cold_first_batch_ms = first_batch * 1e3;
   TransitionBatch remote;
   remote.observations = FloatMatrix(0, obs_dim);
   remote.actions = FloatMatrix(0, action_dim);
   remote.next_observations = FloatMatrix(0, obs_dim);
+  first_batch = -1;
   start = Clock::now();
-  double first_batch = -1;
   RTDIFF_ASSIGN_OR_RETURN(
       RemoteSynthesisSummary summary,
       client->Synthesize(
@@ -267,12 +297,24 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
   }
   result.stream_job_transitions_per_s = job_transitions / SecondsSince(start);
 
+  // The streaming run gets its own cluster with one compute thread per worker: its jobs have no
+  // real matrix products, and idle OpenBLAS threads spinning between them would be measured as
+  // transport cost.
+  cluster.reset();
+  const std::string stream_dir = scratch.path + "/stream-cluster";
+  fs::create_directories(stream_dir);
+  RTDIFF_ASSIGN_OR_RETURN(cluster, Cluster::Start(o.bin_dir, scratch.path + "/repo", stream_dir,
+                                                  o.workers, /*threads=*/1));
+  RTDIFF_ASSIGN_OR_RETURN(client, SynthesisClient::Create(cluster->target()));
   RemoteSynthesisRequest stream;
   stream.model = "stream";
   stream.num_transitions = o.stream_transitions;
   stream.seed = o.seed;
   stream.options = stream_options;
   int64_t received = 0;
+  const double coordinator_cpu = cluster->CoordinatorCpuSeconds();
+  const double workers_cpu = cluster->WorkersCpuSeconds();
+  const double client_cpu = ProcessCpuSeconds();
   start = Clock::now();
   RTDIFF_RETURN_IF_ERROR(client
                              ->Synthesize(
@@ -285,6 +327,9 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
                                  milliseconds(3600 * 1000))
                              .status());
   result.stream_seconds = SecondsSince(start);
+  result.stream_cpu_seconds_coordinator = cluster->CoordinatorCpuSeconds() - coordinator_cpu;
+  result.stream_cpu_seconds_workers = cluster->WorkersCpuSeconds() - workers_cpu;
+  result.stream_cpu_seconds_client = ProcessCpuSeconds() - client_cpu;
   if (received != o.stream_transitions) {
     return absl::InternalError(absl::StrCat("the stream delivered ", received,
                                             " transitions, expected ", o.stream_transitions));

@@ -6,16 +6,20 @@
 //      processes (each with `threads` compute threads, one slot) started on loopback, received
 //      by the C++ SynthesisClient in this process.
 //      e2e_over_inprocess = in-process seconds / end-to-end seconds (1 = distribution is free).
-//      first_batch_ms is the time from the request to its first transitions at the client.
+//      first_batch_ms is the time from the request to its first transitions at the client. A
+//      one-transition request runs first, so the timed one meets workers that already fetched and
+//      loaded the checkpoint (the cold request's first batch is cold_first_batch_ms); the
+//      in-process run likewise loads its checkpoint before the clock starts.
 //      With one worker the two runs use the same threads, so their outputs must be bit-identical
 //      (`identical`); with several, in-process sampling uses BLAS threads where the workers run
 //      jobs side by side, and outputs differ in rounding (identical is unset).
 //   3. Streaming: a trivially fast job (width and embedding 16, no residual block, 1 Heun step, no
-//      noise control, 512 states × 8 noises × 32 transitions = 131,072 transitions per job) through the same coordinator and
-//      workers, `stream_transitions` in one request: transitions per second at the client, i.e.
-//      the two hops (worker → coordinator → client) and the wire format, not the sampler. The
-//      same jobs are also run in this process alone (stream_job_transitions_per_s) to show what
-//      the job itself costs.
+//      noise control, 512 states × 8 noises × 32 transitions = 131,072 transitions per job)
+//      through a fresh coordinator and `workers` workers with one compute thread each,
+//      `stream_transitions` in one request: transitions per second at the client, i.e. the two
+//      hops (worker → coordinator → client) and the wire format, not the sampler. The same jobs
+//      are also run in this process alone (stream_job_transitions_per_s) to show what the job
+//      itself costs, and the CPU seconds each process spent in the run are reported.
 // The checkpoint is `model` (a trained one, with its OOD detector when it has one) or, when empty,
 // an untrained one of the CPU default size (W 1024, depth 6, Maze2D dims, horizon 32) sampled
 // without the detector. Processes are started from `bin_dir` (default: next to this program) and
@@ -52,7 +56,8 @@ struct ServiceBenchResult {
   double inprocess_seconds = 0;
   double e2e_seconds = 0;
   double e2e_over_inprocess = 0;
-  double first_batch_ms = 0;
+  double first_batch_ms = 0;       // warm workers (the checkpoint already in their caches)
+  double cold_first_batch_ms = 0;  // the first request: workers fetch and load the checkpoint
   double inprocess_transitions_per_s = 0;
   double e2e_transitions_per_s = 0;
   std::optional<bool> identical;  // set with one worker (same threads on both sides)
@@ -60,6 +65,10 @@ struct ServiceBenchResult {
   double stream_seconds = 0;
   double stream_transitions_per_s = 0;
   int64_t stream_messages = 0;    // client-side batches received in the streaming run
+  // CPU seconds each side used during the streaming run (the client is this process).
+  double stream_cpu_seconds_workers = 0;
+  double stream_cpu_seconds_coordinator = 0;
+  double stream_cpu_seconds_client = 0;
 };
 
 // Runs the three measurements. INVALID_ARGUMENT naming the option when one is out of range;

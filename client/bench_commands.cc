@@ -167,8 +167,9 @@ absl::Status RunService(const ServiceFlags& f) {
               r.inprocess_seconds, r.inprocess_transitions_per_s);
   std::printf("  %-40s %10.3f s %14.0f transitions/s\n", "coordinator + workers (loopback)",
               r.e2e_seconds, r.e2e_transitions_per_s);
-  std::printf("  e2e_over_inprocess %.3f; first batch after %.1f ms; outputs %s\n",
-              r.e2e_over_inprocess, r.first_batch_ms,
+  std::printf("  e2e_over_inprocess %.3f; first batch after %.1f ms (cold workers: %.1f ms); "
+              "outputs %s\n",
+              r.e2e_over_inprocess, r.first_batch_ms, r.cold_first_batch_ms,
               !r.identical.has_value() ? "not compared (threads differ)"
               : *r.identical           ? "bit-identical"
                                        : "DIFFER");
@@ -177,6 +178,11 @@ absl::Status RunService(const ServiceFlags& f) {
               static_cast<long long>(ro.stream_transitions), r.stream_seconds,
               r.stream_transitions_per_s / 1e6, static_cast<long long>(r.stream_messages),
               r.stream_job_transitions_per_s / 1e6);
+  const double per_m = 1e6 / static_cast<double>(ro.stream_transitions);
+  std::printf("  streaming CPU per million transitions: workers %.3f s, coordinator %.3f s, client "
+              "%.3f s\n",
+              r.stream_cpu_seconds_workers * per_m, r.stream_cpu_seconds_coordinator * per_m,
+              r.stream_cpu_seconds_client * per_m);
   if (f.json) {
     nlohmann::json j = {{"model", r.model},
                         {"workers", ro.workers},
@@ -188,11 +194,15 @@ absl::Status RunService(const ServiceFlags& f) {
                         {"e2e_seconds", r.e2e_seconds},
                         {"e2e_over_inprocess", r.e2e_over_inprocess},
                         {"first_batch_ms", r.first_batch_ms},
+                        {"cold_first_batch_ms", r.cold_first_batch_ms},
                         {"stream_transitions", ro.stream_transitions},
                         {"stream_seconds", r.stream_seconds},
                         {"stream_transitions_per_s", r.stream_transitions_per_s},
                         {"stream_messages", r.stream_messages},
-                        {"stream_job_transitions_per_s", r.stream_job_transitions_per_s}};
+                        {"stream_job_transitions_per_s", r.stream_job_transitions_per_s},
+                        {"stream_cpu_seconds_workers", r.stream_cpu_seconds_workers},
+                        {"stream_cpu_seconds_coordinator", r.stream_cpu_seconds_coordinator},
+                        {"stream_cpu_seconds_client", r.stream_cpu_seconds_client}};
     j["identical"] = r.identical.has_value() ? nlohmann::json(*r.identical) : nlohmann::json(nullptr);
     std::printf("%s\n", j.dump().c_str());
   }

@@ -37,6 +37,8 @@ class ChildProcess {
   bool running();
   // Resident set size from /proc/<pid>/status, in bytes; -1 when unreadable.
   int64_t ResidentBytes() const;
+  // CPU time (user + system) the process has used so far, in seconds; -1 when unreadable.
+  double CpuSeconds() const;
   // Everything the process wrote to stderr so far.
   std::string Stderr() const;
 
