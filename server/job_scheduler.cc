@@ -239,8 +239,14 @@ void JobScheduler::Deliver(Request& r, Job& job, Effects& fx) {
   out.kind = RequestOutput::Kind::kBatch;
   out.job = job.index;
   out.stream_offset = r.delivered;
-  out.batch = EmptyBatch(r.spec);
-  out.batch.Append(job.result, r.spec.num_transitions - r.delivered);
+  const int64_t remaining = r.spec.num_transitions - r.delivered;
+  if (job.result.size() < remaining) {
+    // Kept whole (Append would copy it unchanged: same rows, records from offset 0).
+    out.batch = std::move(job.result);
+  } else {
+    out.batch = EmptyBatch(r.spec);
+    out.batch.Append(job.result, remaining);
+  }
   const int64_t kept = out.batch.size();
   r.delivered += kept;
   r.barren_run = kept == 0 ? r.barren_run + 1 : 0;
