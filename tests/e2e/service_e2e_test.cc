@@ -504,5 +504,33 @@ TEST_F(ServiceE2eTest, AWorkerReconnectsWhenTheCoordinatorRestartsOnItsAddress) 
   EXPECT_EQ(coordinator_->Wait(seconds(10)), 0) << coordinator_->Stderr();
 }
 
+// `rtdiff bench service` runs its own coordinator and workers; with one worker the outputs must be
+// bit-identical to in-process synthesis, and the JSON line carries the fields.
+TEST_F(ServiceE2eTest, BenchServiceRunsItsClusterAndReportsItsFields) {
+  auto bench = [&](const std::string& workers) {
+    ChildProcess p(kBin + "rtdiff",
+                   {"bench", "service", "--workers", workers, "--num-transitions", "300",
+                    "--steps", "2", "--stream-transitions", "300000", "--json"},
+                   Path("bench-" + workers + ".err"));
+    std::string last;
+    for (std::string line; !(line = p.ReadLine(seconds(300))).empty();) last = line;
+    EXPECT_EQ(p.Wait(seconds(30)), 0) << p.Stderr();
+    const std::vector<std::string> keys = {"\"e2e_over_inprocess\":", "\"stream_transitions_per_s\":",
+                                           "\"first_batch_ms\":", "\"workers\":" + workers};
+    for (const std::string& key : keys) {
+      EXPECT_NE(last.find(key), std::string::npos) << key << " in " << last;
+    }
+    return last;
+  };
+  EXPECT_NE(bench("1").find("\"identical\":true"), std::string::npos);
+  EXPECT_NE(bench("2").find("\"identical\":null"), std::string::npos);  // threads differ
+
+  const std::string log = Path("bench-service.log");
+  EXPECT_EQ(RunCli({"bench", "service", "--workers", "0"}, log, seconds(30)), 2);
+  EXPECT_NE(Slurp(log).find("--workers"), std::string::npos) << Slurp(log);
+  EXPECT_EQ(RunCli({"bench", "service", "--model", Path("no-such-model")}, log, seconds(30)), 1);
+  EXPECT_NE(Slurp(log).find("no-such-model"), std::string::npos) << Slurp(log);
+}
+
 }  // namespace
 }  // namespace rtdiff
