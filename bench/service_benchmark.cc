@@ -177,6 +177,7 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
   if (o.threads < 0) return absl::InvalidArgumentError("threads must be >= 0 (0 = automatic)");
   if (o.num_transitions < 1) return absl::InvalidArgumentError("num_transitions must be >= 1");
   if (o.sampling_steps < 1) return absl::InvalidArgumentError("sampling_steps must be >= 1");
+  if (o.repeats < 1) return absl::InvalidArgumentError("repeats must be >= 1");
   if (o.stream_transitions < 1) {
     return absl::InvalidArgumentError("stream_transitions must be >= 1");
   }
@@ -184,6 +185,8 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
   if (o.threads == 0) o.threads = std::max(1, cores / o.workers);
   if (o.bin_dir.empty()) o.bin_dir = OwnDirectory();
 
+  // Before anything touches LibTorch (building the checkpoints below does).
+  RTDIFF_RETURN_IF_ERROR(ConfigureComputeThreads(o.threads * o.workers));
   ScratchDir scratch{(fs::temp_directory_path() / absl::StrCat("rtdiff-bench-service-", ::getpid()))
                          .string()};
   fs::remove_all(scratch.path);
@@ -204,8 +207,7 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
   }
   RTDIFF_RETURN_IF_ERROR(WriteUntrainedCheckpoint(scratch.path + "/repo/stream/1", 16, 0, 16, o.seed));
 
-  // 1. In-process, with as many compute threads as the workers have together.
-  RTDIFF_RETURN_IF_ERROR(ConfigureComputeThreads(o.threads * o.workers));
+  // 1. In-process, with as many compute threads as the workers have together (set above).
   RTDIFF_ASSIGN_OR_RETURN(Checkpoint checkpoint, LoadCheckpoint(e2e_dir));
   SynthesisOptions synthesis;
   synthesis.sampling_steps = o.sampling_steps;
@@ -218,12 +220,11 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
   const int64_t action_dim = checkpoint.model->spec().layout.action_dim;
   RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<Synthesizer> synthesizer,
                           MakeSynthesizer(std::move(checkpoint), synthesis));
-  auto start = Clock::now();
-  RTDIFF_ASSIGN_OR_RETURN(TransitionBatch local,
-                          synthesizer->Synthesize(o.num_transitions, o.seed, nullptr, nullptr));
-  result.inprocess_seconds = SecondsSince(start);
 
-  // 2. The same request through the service.
+  // 2. The same request through the service: a cold request first (one transition: the workers
+  // fetch, verify and load the checkpoint), then timed ones on warm workers, as a running service
+  // sees them. The in-process and service runs alternate, `repeats` times; the best of each is
+  // kept (this machine is shared: the fastest run is the least disturbed one).
   RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<Cluster> cluster,
                           Cluster::Start(o.bin_dir, scratch.path + "/repo", scratch.path,
                                          o.workers, o.threads));
@@ -234,12 +235,10 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
   request.num_transitions = o.num_transitions;
   request.seed = o.seed;
   request.options = synthesis;
-  // A cold request first (one transition: the workers fetch, verify and load the checkpoint),
-  // then the timed one on warm workers, as a running service would see it.
   RemoteSynthesisRequest warm_up = request;
   warm_up.num_transitions = 1;
   double first_batch = -1;
-  start = Clock::now();
+  auto start = Clock::now();
   RTDIFF_RETURN_IF_ERROR(client
                              ->Synthesize(
                                  warm_up,
@@ -250,24 +249,39 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
                                  milliseconds(3600 * 1000))
                              .status());
   result.cold_first_batch_ms = first_batch * 1e3;
-  TransitionBatch remote;
-  remote.observations = FloatMatrix(0, obs_dim);
-  remote.actions = FloatMatrix(0, action_dim);
-  remote.next_observations = FloatMatrix(0, obs_dim);
-  first_batch = -1;
-  start = Clock::now();
-  RTDIFF_ASSIGN_OR_RETURN(
-      RemoteSynthesisSummary summary,
-      client->Synthesize(
-          request,
-          [&](const TransitionBatch& run, int64_t) {
-            if (first_batch < 0) first_batch = SecondsSince(start);
-            remote.Append(run, run.size());
-            return absl::OkStatus();
-          },
-          milliseconds(3600 * 1000)));
-  result.e2e_seconds = SecondsSince(start);
-  result.first_batch_ms = first_batch * 1e3;
+
+  RemoteSynthesisSummary summary;
+  for (int repeat = 0; repeat < o.repeats; ++repeat) {
+    start = Clock::now();
+    RTDIFF_ASSIGN_OR_RETURN(TransitionBatch local,
+                            synthesizer->Synthesize(o.num_transitions, o.seed, nullptr, nullptr));
+    const double inprocess = SecondsSince(start);
+
+    TransitionBatch remote;
+    remote.observations = FloatMatrix(0, obs_dim);
+    remote.actions = FloatMatrix(0, action_dim);
+    remote.next_observations = FloatMatrix(0, obs_dim);
+    first_batch = -1;
+    start = Clock::now();
+    RTDIFF_ASSIGN_OR_RETURN(
+        summary, client->Synthesize(
+                     request,
+                     [&](const TransitionBatch& run, int64_t) {
+                       if (first_batch < 0) first_batch = SecondsSince(start);
+                       remote.Append(run, run.size());
+                       return absl::OkStatus();
+                     },
+                     milliseconds(3600 * 1000)));
+    const double e2e = SecondsSince(start);
+    if (repeat == 0 || inprocess < result.inprocess_seconds) result.inprocess_seconds = inprocess;
+    if (repeat == 0 || e2e < result.e2e_seconds) {
+      result.e2e_seconds = e2e;
+      result.first_batch_ms = first_batch * 1e3;
+    }
+    if (o.workers == 1) {
+      result.identical = result.identical.value_or(true) && SameBatch(local, remote);
+    }
+  }
   if (summary.transitions != o.num_transitions) {
     return absl::InternalError(absl::StrCat("the service returned ", summary.transitions,
                                             " transitions, expected ", o.num_transitions));
@@ -275,7 +289,6 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
   result.e2e_over_inprocess = result.inprocess_seconds / result.e2e_seconds;
   result.inprocess_transitions_per_s = o.num_transitions / result.inprocess_seconds;
   result.e2e_transitions_per_s = o.num_transitions / result.e2e_seconds;
-  if (o.workers == 1) result.identical = SameBatch(local, remote);
 
   // 3. Streaming: a trivially fast job, many transitions. First the job alone, in this process
   // (what the workers' share of the stream costs without any transport).

@@ -5,7 +5,8 @@
 //   2. End to end: the same request through an rtdiff-coordinator and `workers` rtdiff-worker
 //      processes (each with `threads` compute threads, one slot) started on loopback, received
 //      by the C++ SynthesisClient in this process.
-//      e2e_over_inprocess = in-process seconds / end-to-end seconds (1 = distribution is free).
+//      e2e_over_inprocess = in-process seconds / end-to-end seconds (1 = distribution is free);
+//      the two alternate `repeats` times and the best (fastest) of each is kept.
 //      first_batch_ms is the time from the request to its first transitions at the client. A
 //      one-transition request runs first, so the timed one meets workers that already fetched and
 //      loaded the checkpoint (the cold request's first batch is cold_first_batch_ms); the
@@ -42,9 +43,10 @@ struct ServiceBenchOptions {
   std::string model;              // checkpoint directory; "" = an untrained default-size one
   int workers = 1;                // rtdiff-worker processes (>= 1)
   int threads = 0;                // compute threads per worker; 0 = cores / workers (at least 1)
-  int64_t num_transitions = 100000;
+  int64_t num_transitions = 50000;
   int64_t sampling_steps = 32;    // Heun steps of the end-to-end request
   uint64_t seed = 1;
+  int repeats = 2;                // in-process and service runs, alternated; the best of each
   int64_t stream_transitions = 20000000;
   std::string bin_dir;            // where rtdiff-coordinator and rtdiff-worker are; "" = ours
 };

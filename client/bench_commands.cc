@@ -150,6 +150,7 @@ absl::Status RunService(const ServiceFlags& f) {
   if (o.threads < 0) {
     return UsageError("--threads", absl::StrCat("must be >= 0 (0 = cores / workers), got ", o.threads));
   }
+  if (o.repeats < 1) return UsageError("--repeats", absl::StrCat("must be >= 1, got ", o.repeats));
   for (auto [flag, value] : {std::pair{"--num-transitions", o.num_transitions},
                              std::pair{"--steps", o.sampling_steps},
                              std::pair{"--stream-transitions", o.stream_transitions}}) {
@@ -189,6 +190,7 @@ absl::Status RunService(const ServiceFlags& f) {
                         {"threads_per_worker", ro.threads},
                         {"num_transitions", ro.num_transitions},
                         {"sampling_steps", ro.sampling_steps},
+                        {"repeats", ro.repeats},
                         {"ood_truncation", r.ood_truncation},
                         {"inprocess_seconds", r.inprocess_seconds},
                         {"e2e_seconds", r.e2e_seconds},
@@ -259,6 +261,9 @@ void RegisterBenchCommands(CLI::App& app, int* exit_code) {
   service->add_option("--steps", so.sampling_steps, "Heun steps of the compared request")
       ->default_val(so.sampling_steps);
   service->add_option("--seed", so.seed, "Request seed")->default_val(so.seed);
+  service->add_option("--repeats", so.repeats,
+                      "In-process and service runs, alternated; the best of each is reported")
+      ->default_val(so.repeats);
   service->add_option("--stream-transitions", so.stream_transitions,
                       "Transitions of the streaming run")
       ->default_val(so.stream_transitions);
