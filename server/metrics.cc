@@ -71,7 +71,11 @@ struct CoordinatorMetrics::Impl {
                                            .Add({});
 };
 
-CoordinatorMetrics::CoordinatorMetrics() : impl_(std::make_unique<Impl>()) {}
+CoordinatorMetrics::CoordinatorMetrics() : impl_(std::make_unique<Impl>()) {
+  // The OK series exists from the start (at 0), so the family is in every scrape and a rate()
+  // over it has a starting point.
+  impl_->requests.Add({{"status", absl::StatusCodeToString(absl::StatusCode::kOk)}});
+}
 CoordinatorMetrics::~CoordinatorMetrics() = default;
 
 absl::StatusOr<int> CoordinatorMetrics::Expose(const std::string& host_port) {

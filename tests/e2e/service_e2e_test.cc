@@ -182,6 +182,11 @@ class ServiceE2eTest : public ::testing::Test {
   }
 
   std::string CoordinatorMetrics() const { return HttpGet(metrics_port_, "/metrics"); }
+  // Whether the coordinator's `sample` reaches `value` within 10 s: a request is counted when
+  // the coordinator's side of the call is done, which can be a moment after the client saw its end.
+  bool CoordinatorMetricReaches(const std::string& sample, double value) const {
+    return WaitFor([&] { return MetricValue(CoordinatorMetrics(), sample) == value; });
+  }
 
   // `rtdiff synthesize` with `common` flags, locally or through the coordinator; the file read back.
   TransitionBatch SynthesizeWithCli(const std::string& model, const std::vector<std::string>& common,
@@ -249,9 +254,10 @@ TEST_F(ServiceE2eTest, RemoteFilesAreBitIdenticalToLocalWithOneOrTwoWorkers) {
                                        "--states-per-job", "2"};
   ExpectSameTransitions(SynthesizeWithCli("maze", flags, true),
                         SynthesizeWithCli("maze", flags, false), "two workers");
-  const std::string scrape = CoordinatorMetrics();
-  EXPECT_EQ(MetricValue(scrape, R"(rtdiff_requests_total{status="OK"})"), 3) << scrape;
-  EXPECT_EQ(MetricValue(scrape, "rtdiff_transitions_total"), 5 + 1500 + 1500) << scrape;
+  EXPECT_TRUE(CoordinatorMetricReaches(R"(rtdiff_requests_total{status="OK"})", 3))
+      << CoordinatorMetrics();
+  EXPECT_TRUE(CoordinatorMetricReaches("rtdiff_transitions_total", 5 + 1500 + 1500))
+      << CoordinatorMetrics();
 }
 
 TEST_F(ServiceE2eTest, KillNineOfAWorkerMidRequestStillGivesTheLocalOutput) {
@@ -317,10 +323,12 @@ TEST_F(ServiceE2eTest, ClientCancelStopsTheWorkersJobsWithinOneSecond) {
   std::printf("[cancel] both workers idle %.3f s after the client cancelled\n", stopped_after);
   EXPECT_LT(stopped_after, 1.0);
   for (const Worker* w : ws) {
-    const std::string scrape = HttpGet(w->metrics_port, "/metrics");
-    EXPECT_EQ(MetricValue(scrape, R"(rtdiff_worker_jobs_total{status="CANCELLED"})"), 1) << scrape;
+    EXPECT_TRUE(WaitFor([&] {
+      return MetricValue(HttpGet(w->metrics_port, "/metrics"),
+                         R"(rtdiff_worker_jobs_total{status="CANCELLED"})") == 1;
+    })) << HttpGet(w->metrics_port, "/metrics");
   }
-  EXPECT_EQ(MetricValue(CoordinatorMetrics(), R"(rtdiff_requests_total{status="CANCELLED"})"), 1);
+  EXPECT_TRUE(CoordinatorMetricReaches(R"(rtdiff_requests_total{status="CANCELLED"})", 1));
 }
 
 TEST_F(ServiceE2eTest, BadRequestsGetTheirStatusAndOthersCarryOn) {
@@ -368,9 +376,10 @@ TEST_F(ServiceE2eTest, BadRequestsGetTheirStatusAndOthersCarryOn) {
   auto ok = client_->SynthesizeAll(good, seconds(60));
   ASSERT_TRUE(ok.ok()) << ok.status();
   EXPECT_EQ(ok->size(), 20);
-  const std::string scrape = CoordinatorMetrics();
-  EXPECT_EQ(MetricValue(scrape, R"(rtdiff_requests_total{status="NOT_FOUND"})"), 2) << scrape;
-  EXPECT_EQ(MetricValue(scrape, R"(rtdiff_requests_total{status="UNAVAILABLE"})"), 1) << scrape;
+  EXPECT_TRUE(CoordinatorMetricReaches(R"(rtdiff_requests_total{status="NOT_FOUND"})", 2))
+      << CoordinatorMetrics();
+  EXPECT_TRUE(CoordinatorMetricReaches(R"(rtdiff_requests_total{status="UNAVAILABLE"})", 1))
+      << CoordinatorMetrics();
 }
 
 TEST_F(ServiceE2eTest, ASlowReaderKeepsCoordinatorMemoryBounded) {
@@ -452,7 +461,10 @@ TEST_F(ServiceE2eTest, HealthFlipsWithWorkersAndBothProcessesExposeTheirMetricFa
   r.model = "maze";
   r.num_transitions = 100;
   r.options.sampling_steps = 4;
-  ASSERT_TRUE(client_->SynthesizeAll(r, seconds(60)).ok());
+  const absl::Status synthesized = client_->SynthesizeAll(r, seconds(60)).status();
+  ASSERT_TRUE(synthesized.ok()) << synthesized;
+  // The client can see the end of its stream a moment before the coordinator counts the request.
+  EXPECT_TRUE(CoordinatorMetricReaches(R"(rtdiff_requests_total{status="OK"})", 1));
 
   const std::string scrape = CoordinatorMetrics();
   for (const std::string family :

@@ -445,7 +445,12 @@ TEST_F(CoordinatorTest, StreamEqualsLocalSynthesisEvenWhenAWorkerDiesMidJob) {
 
   const std::string metrics = HttpGet(coordinator_->metrics_port(), "/metrics");
   EXPECT_NE(metrics.find("200 OK"), std::string::npos) << metrics;
-  EXPECT_NE(metrics.find("rtdiff_requests_total{status=\"OK\"} 1"), std::string::npos) << metrics;
+  // The request is counted when the coordinator's side of the call is done, a moment after the
+  // client saw its end.
+  EXPECT_TRUE(WaitFor([&] {
+    return HttpGet(coordinator_->metrics_port(), "/metrics")
+               .find("rtdiff_requests_total{status=\"OK\"} 1") != std::string::npos;
+  })) << metrics;
   EXPECT_NE(metrics.find("rtdiff_transitions_total 50"), std::string::npos) << metrics;
   EXPECT_NE(metrics.find("rtdiff_workers_connected 1"), std::string::npos) << metrics;
   EXPECT_NE(HttpGet(coordinator_->metrics_port(), "/other").find("404"), std::string::npos);
