@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
 # Reproduces docs/results.md: RTDiff's reverse synthesis vs forward synthesis on maze2d-umaze
+# (or RTDIFF_RESULTS_ENV, e.g. maze2d-large)
 # (the paper's Table 7 transition types, with and without the OOD detector), plus the forward
 # "Short" baseline (horizon 3). Same model size, training budget and synthesis budget for all.
 #
@@ -12,6 +13,7 @@ OUT="${2:-out/results}"
 TRAIN_STEPS="${3:-6000}"
 WIDTH="${4:-512}"
 DEPTH="${5:-4}"
+MAZE_ENV="${RTDIFF_RESULTS_ENV:-maze2d-umaze}"
 DATA_STEPS="${RTDIFF_RESULTS_DATA_STEPS:-300000}"
 NUM_TRANSITIONS="${RTDIFF_RESULTS_TRANSITIONS:-20000}"
 SAMPLING_STEPS="${RTDIFF_RESULTS_SAMPLING_STEPS:-64}"
@@ -19,9 +21,9 @@ THREADS="${RTDIFF_RESULTS_THREADS:-0}"
 RTDIFF="$BUILD_DIR/bin/rtdiff"
 mkdir -p "$OUT"
 
-DATA="$OUT/maze2d-umaze.hdf5"
+DATA="$OUT/$MAZE_ENV.hdf5"
 if [ ! -f "$DATA" ]; then
-  "$RTDIFF" dataset generate --env maze2d-umaze --steps "$DATA_STEPS" --seed 0 --action-noise 0.5 \
+  "$RTDIFF" dataset generate --env "$MAZE_ENV" --steps "$DATA_STEPS" --seed 0 --action-noise 0.5 \
     --out "$DATA"
 fi
 
