@@ -5,7 +5,7 @@
 # analyse what came back, print a summary, and shut everything down. A few minutes on a 2-core
 # machine. Outputs go to ${RTDIFF_QUICKSTART_DIR:-out/quickstart}.
 #
-# Knobs (environment): RTDIFF_QUICKSTART_TRAIN_STEPS (default 8000), RTDIFF_QUICKSTART_TRANSITIONS
+# Knobs (environment): RTDIFF_QUICKSTART_TRAIN_STEPS (default 16000), RTDIFF_QUICKSTART_TRANSITIONS
 # (default 20000), RTDIFF_QUICKSTART_PORT (default 0: any free port).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -13,7 +13,7 @@ bash scripts/setup.sh
 BUILD_DIR="${RTDIFF_BUILD_DIR:-build}"
 BIN="$BUILD_DIR/bin"
 OUT="${RTDIFF_QUICKSTART_DIR:-out/quickstart}"
-TRAIN_STEPS="${RTDIFF_QUICKSTART_TRAIN_STEPS:-8000}"
+TRAIN_STEPS="${RTDIFF_QUICKSTART_TRAIN_STEPS:-16000}"
 TRANSITIONS="${RTDIFF_QUICKSTART_TRANSITIONS:-20000}"
 PORT="${RTDIFF_QUICKSTART_PORT:-0}"
 mkdir -p "$OUT"
