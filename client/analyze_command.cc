@@ -1,14 +1,10 @@
 #include "client/analyze_command.h"
 
-#include <spawn.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
-#include <cerrno>
 #include <cstdio>
 #include <cstdlib>
-#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <memory>
@@ -21,6 +17,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "client/cli_support.h"
+#include "client/python_plot.h"
 #include "common/checkpoint.h"
 #include "common/d4rl_hdf5.h"
 #include "common/env_registry.h"
@@ -32,18 +29,13 @@
 #include "common/synthesizer.h"
 #include "common/synthetic_file.h"
 
-extern char** environ;
-
 namespace rtdiff::cli {
 namespace {
 
 namespace fs = std::filesystem;
 
-constexpr char kPython[] = "/usr/bin/python3";
 constexpr char kPlotScriptEnv[] = "RTDIFF_PLOT_SCRIPT";
 constexpr char kPlotScriptName[] = "plot_trajectories.py";
-// plot_trajectories.py exits with this code when matplotlib cannot be imported.
-constexpr int kPlotExitNoMatplotlib = 3;
 constexpr int64_t kMaxCoveragePoints = 50000;
 
 struct AnalyzeFlags {
@@ -140,26 +132,6 @@ absl::StatusOr<Inputs> LoadInputs(const AnalyzeFlags& f) {
 // ---------------------------------------------------------------------------------------------
 // --plot
 
-absl::StatusOr<std::string> FindPlotScript() {
-  std::error_code ec;
-  if (const char* override_path = std::getenv(kPlotScriptEnv);
-      override_path != nullptr && *override_path != '\0') {
-    if (!fs::is_regular_file(override_path, ec)) {
-      return absl::FailedPreconditionError(
-          absl::StrCat("--plot: ", kPlotScriptEnv, "=", override_path, ": no such file"));
-    }
-    return std::string(override_path);
-  }
-  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
-  const fs::path script = exe.parent_path().parent_path() / "share" / "rtdiff" / kPlotScriptName;
-  if (ec || !fs::is_regular_file(script, ec)) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "--plot: the plot script was not found at ", script.string(), " (set ", kPlotScriptEnv,
-        " to client/", kPlotScriptName, ")"));
-  }
-  return script.string();
-}
-
 // What plot_trajectories.py draws (its docstring describes the fields).
 nlohmann::json PlotPayload(const Inputs& in, const AnalyzeFlags& f) {
   const ModelSpec& spec = in.checkpoint.model->spec();
@@ -229,80 +201,25 @@ nlohmann::json PlotPayload(const Inputs& in, const AnalyzeFlags& f) {
   return payload;
 }
 
-// Removes the files it names when it goes out of scope.
-struct TempFiles {
-  std::vector<std::string> paths;
-  ~TempFiles() {
-    std::error_code ec;
-    for (const std::string& p : paths) fs::remove(p, ec);
-  }
-};
-
-bool HasPngSignature(const std::string& path) {
-  static constexpr unsigned char kSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
-  std::ifstream in(path, std::ios::binary);
-  char head[8] = {};
-  if (!in.read(head, sizeof(head))) return false;
-  return std::memcmp(head, kSignature, sizeof(head)) == 0;
-}
-
 absl::Status WritePlot(const Inputs& in, const AnalyzeFlags& f) {
   if (in.data.obs_dim() < 2) {
     return UsageError("--plot", absl::StrCat("needs positions (obs_dim >= 2), the data has ",
                                              in.data.obs_dim()));
   }
-  RTDIFF_ASSIGN_OR_RETURN(const std::string script, FindPlotScript());
-  const std::string stem = absl::StrCat(f.plot, ".tmp.", ::getpid());
-  TempFiles temp{{stem + ".json", stem + ".png"}};
-  const std::string& json_path = temp.paths[0];
-  const std::string& png_path = temp.paths[1];
+  const std::string json_path = absl::StrCat(f.plot, ".tmp.", ::getpid(), ".json");
   {
     std::ofstream out(json_path, std::ios::trunc);
     out << PlotPayload(in, f).dump();
     if (!out.good()) {
+      std::error_code ec;
+      fs::remove(json_path, ec);
       return absl::InternalError(absl::StrCat("--plot: cannot write ", json_path));
     }
   }
-  std::fflush(stdout);
-  std::fflush(stderr);
-  std::vector<std::string> args = {kPython, script, json_path, png_path};
-  std::vector<char*> argv;
-  for (std::string& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  pid_t pid = 0;
-  const int spawned = posix_spawn(&pid, kPython, nullptr, nullptr, argv.data(), environ);
-  if (spawned != 0) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("--plot: cannot run ", kPython, ": ", std::strerror(spawned),
-                     " (install Debian's python3-matplotlib)"));
-  }
-  int status = 0;
-  while (waitpid(pid, &status, 0) < 0) {
-    if (errno != EINTR) return absl::InternalError(absl::StrCat("--plot: waitpid: ", std::strerror(errno)));
-  }
-  const int code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  if (code == kPlotExitNoMatplotlib) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("--plot: matplotlib is not available to ", kPython,
-                     " (install Debian's python3-matplotlib); no plot written"));
-  }
-  if (code != 0) {
-    return absl::InternalError(absl::StrCat("--plot: ", script, " failed (",
-                                            WIFEXITED(status) ? "exit " : "signal ",
-                                            WIFEXITED(status) ? code : WTERMSIG(status),
-                                            "); no plot written"));
-  }
-  if (!HasPngSignature(png_path)) {
-    return absl::InternalError(
-        absl::StrCat("--plot: ", script, " did not write a PNG; no plot written"));
-  }
+  const absl::Status plotted = RunPlotScript(kPlotScriptName, kPlotScriptEnv, json_path, f.plot);
   std::error_code ec;
-  fs::rename(png_path, f.plot, ec);
-  if (ec) {
-    return absl::InternalError(absl::StrCat("--plot: cannot rename ", png_path, " to ", f.plot,
-                                            ": ", ec.message()));
-  }
-  return absl::OkStatus();
+  fs::remove(json_path, ec);
+  return plotted;
 }
 
 // ---------------------------------------------------------------------------------------------

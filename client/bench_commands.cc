@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "absl/strings/str_cat.h"
+#include "bench/agent_benchmark.h"
 #include "bench/sampler_benchmark.h"
 #include "bench/service_benchmark.h"
 #include "client/cli_support.h"
@@ -214,6 +215,51 @@ absl::Status RunService(const ServiceFlags& f) {
   return absl::OkStatus();
 }
 
+struct AgentFlags {
+  AgentBenchOptions options;
+  bool json = false;
+};
+
+absl::Status RunAgentBench(const AgentFlags& f) {
+  const AgentBenchOptions& o = f.options;
+  if (o.algo != "td3bc" && o.algo != "iql") {
+    return UsageError("--algo", absl::StrCat("must be td3bc or iql, got '", o.algo, "'"));
+  }
+  for (auto [flag, value] : {std::pair{"--updates", o.updates}, std::pair{"--batch", o.batch},
+                             std::pair{"--hidden", o.hidden},
+                             std::pair{"--concurrent", static_cast<int64_t>(o.concurrent)}}) {
+    if (value < 1) return UsageError(flag, absl::StrCat("must be > 0, got ", value));
+  }
+  if (o.warmup < 0) return UsageError("--warmup", absl::StrCat("must be >= 0, got ", o.warmup));
+  RTDIFF_ASSIGN_OR_RETURN(const AgentBenchResult r, RunAgentBenchmark(o));
+  std::printf("agent benchmark: %s, batch %lld, hidden %lld, obs %lld, action %lld, %lld updates "
+              "(+%lld warm-up) per agent, 1 compute thread per agent\n",
+              o.algo.c_str(), static_cast<long long>(o.batch), static_cast<long long>(o.hidden),
+              static_cast<long long>(o.obs_dim), static_cast<long long>(o.action_dim),
+              static_cast<long long>(o.updates), static_cast<long long>(o.warmup));
+  std::printf("  one agent alone:            %8.1f updates/s\n", r.single_updates_per_s);
+  for (size_t k = 0; k < r.per_seed_updates_per_s.size(); ++k) {
+    std::printf("  %d at once, seed %zu:         %8.1f updates/s\n", o.concurrent, k,
+                r.per_seed_updates_per_s[k]);
+  }
+  std::printf("  %d at once, aggregate:       %8.1f updates/s (%.2fx one alone)\n", o.concurrent,
+              r.aggregate_updates_per_s, r.aggregate_over_single);
+  if (f.json) {
+    nlohmann::json j = {{"algo", o.algo},
+                        {"batch", o.batch},
+                        {"hidden", o.hidden},
+                        {"updates", o.updates},
+                        {"warmup", o.warmup},
+                        {"concurrent", o.concurrent},
+                        {"single_updates_per_s", r.single_updates_per_s},
+                        {"per_seed_updates_per_s", r.per_seed_updates_per_s},
+                        {"aggregate_updates_per_s", r.aggregate_updates_per_s},
+                        {"aggregate_over_single", r.aggregate_over_single}};
+    std::printf("%s\n", j.dump().c_str());
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 void RegisterBenchCommands(CLI::App& app, int* exit_code) {
@@ -269,6 +315,20 @@ void RegisterBenchCommands(CLI::App& app, int* exit_code) {
       ->default_val(so.stream_transitions);
   service->add_flag("--json", sf->json, "Print one JSON object on the last line");
   service->callback([sf, exit_code] { *exit_code = ReportAndExitCode(RunService(*sf)); });
+
+  auto af = std::make_shared<AgentFlags>();
+  AgentBenchOptions& ao = af->options;
+  CLI::App* agent = bench->add_subcommand(
+      "agent", "TD3+BC / IQL updates per second, one agent alone and several seeds at once");
+  agent->add_option("--algo", ao.algo, "td3bc | iql")->default_val(ao.algo);
+  agent->add_option("--updates", ao.updates, "Timed updates per agent")->default_val(ao.updates);
+  agent->add_option("--warmup", ao.warmup, "Untimed updates per agent first")->default_val(ao.warmup);
+  agent->add_option("--batch", ao.batch, "Batch size")->default_val(ao.batch);
+  agent->add_option("--hidden", ao.hidden, "Hidden width of every network")->default_val(ao.hidden);
+  agent->add_option("--concurrent", ao.concurrent, "Agents (seeds) training at once")
+      ->default_val(ao.concurrent);
+  agent->add_flag("--json", af->json, "Print one JSON object on the last line");
+  agent->callback([af, exit_code] { *exit_code = ReportAndExitCode(RunAgentBench(*af)); });
 }
 
 }  // namespace rtdiff::cli

@@ -1,6 +1,7 @@
 // rtdiff: the command-line tool (dataset generation and inspection, environment scoring, …).
 #include <CLI/CLI.hpp>
 
+#include "client/agent_commands.h"
 #include "client/analyze_command.h"
 #include "client/bench_commands.h"
 #include "client/cli_support.h"
@@ -21,6 +22,7 @@ int main(int argc, char** argv) {
   rtdiff::cli::RegisterModelCommands(app, &exit_code);
   rtdiff::cli::RegisterSynthesizeCommand(app, &exit_code);
   rtdiff::cli::RegisterAnalyzeCommand(app, &exit_code);
+  rtdiff::cli::RegisterAgentCommands(app, &exit_code);
   rtdiff::cli::RegisterBenchCommands(app, &exit_code);
   rtdiff::cli::RegisterIllustrateCommands(app, &exit_code);
   try {

@@ -1,7 +1,7 @@
 # The engine: no gRPC in here.
 
 rtdiff_cc_library(NAME rtdiff_base
-  SRCS rng.cc dataset.cc statistics.cc noise_control.cc
+  SRCS rng.cc dataset.cc statistics.cc noise_control.cc heap_tuning.cc
   PUBLIC_DEPS absl::status absl::statusor absl::strings)
 
 rtdiff_cc_library(NAME rtdiff_data

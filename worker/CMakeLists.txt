@@ -17,5 +17,5 @@ rtdiff_cc_library(NAME rtdiff_worker_lib
 
 rtdiff_cc_binary(NAME rtdiff-worker OUTPUT_NAME rtdiff-worker
   SRCS worker_main.cc
-  DEPS rtdiff_worker_lib rtdiff_compute spdlog::spdlog CLI11::CLI11 absl::strings absl::str_format)
+  DEPS rtdiff_worker_lib rtdiff_compute rtdiff_base spdlog::spdlog CLI11::CLI11 absl::strings absl::str_format)
 target_compile_definitions(rtdiff-worker PRIVATE RTDIFF_VERSION="${PROJECT_VERSION}")

@@ -8,7 +8,6 @@
 // to stderr (level from SPDLOG_LEVEL, e.g. SPDLOG_LEVEL=debug). SIGINT / SIGTERM stop it cleanly
 // (exit 0; a second signal exits at once). Exit 2 on a usage error, 1 on any other failure.
 #include <fcntl.h>
-#include <malloc.h>
 #include <signal.h>
 #include <spdlog/cfg/env.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
@@ -27,6 +26,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "common/compute_threads.h"
+#include "common/heap_tuning.h"
 #include "worker/checkpoint_cache.h"
 #include "worker/coordinator_session.h"
 #include "worker/health_server.h"
@@ -89,10 +89,8 @@ int Usage(const std::string& message) {
 
 int main(int argc, char** argv) {
   // Every job allocates and frees the same few large buffers (noise, sampler state, transitions:
-  // tens of MB). Keep them in the heap instead of mmap/munmap per job, which cost a page fault
-  // per 4 KiB page on every job (measured with `rtdiff bench service`, docs/performance.md).
-  ::mallopt(M_MMAP_THRESHOLD, 256 << 20);
-  ::mallopt(M_TRIM_THRESHOLD, 512 << 20);
+  // tens of MB); keep them in the heap (heap_tuning.h).
+  rtdiff::KeepLargeBuffersInHeap();
   CLI::App app{"rtdiff-worker: runs RTDiff synthesis jobs for an rtdiff coordinator"};
   std::string coordinator, cache_dir = DefaultCacheDir(), metrics_listen, health_listen;
   std::string worker_id;

@@ -4,3 +4,4 @@ rtdiff_cc_test(NAME model_cli_test SRCS model_cli_test.cc DEPS rtdiff_checkpoint
 add_dependencies(model_cli_test rtdiff)
 rtdiff_cc_test(NAME analyze_cli_test SRCS analyze_cli_test.cc DEPS rtdiff_synthesis rtdiff_data nlohmann_json::nlohmann_json TIMEOUT 600)
 add_dependencies(analyze_cli_test rtdiff)
+rtdiff_cc_test(NAME offline_agent_test SRCS offline_agent_test.cc DEPS rtdiff_agent rtdiff_compute ${TORCH_LIBRARIES})
