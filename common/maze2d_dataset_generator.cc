@@ -47,6 +47,7 @@ absl::StatusOr<Dataset> GenerateMaze2dDataset(const EnvSpec& spec,
   d.qpos = FloatMatrix(n, 2);
   d.qvel = FloatMatrix(n, 2);
 
+  const std::array<double, 2> evaluation_goal = env->target();  // the G cell
   std::array<double, 2> goal = DrawGoal(env->layout(), env_rng);
   env->SetTarget(goal[0], goal[1]);
   Observation s = env->Reset(env_rng);
@@ -68,7 +69,7 @@ absl::StatusOr<Dataset> GenerateMaze2dDataset(const EnvSpec& spec,
       d.qpos.at(t, i) = static_cast<float>(s[i]);
       d.qvel.at(t, i) = static_cast<float>(s[2 + i]);
     }
-    d.rewards[t] = static_cast<float>(env->RewardAt(s[0], s[1]));
+    d.rewards[t] = static_cast<float>(env->RewardAt(s[0], s[1], evaluation_goal));
     d.timeouts[t] = done ? 1 : 0;
 
     s = env->Step(action).obs;

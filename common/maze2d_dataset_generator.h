@@ -3,9 +3,11 @@
 // One continuous run with no resets: the waypoint controller drives the ball to a random goal
 // (a free-or-goal cell + U(−0.1, 0.1)); when it arrives (or the episode limit passes) that row is
 // marked in `timeouts` and a new goal is drawn. Optional N(0, action_noise²) noise is added before
-// the clip. Rewards are relabelled for each row's goal (sparse: 1 if ‖obs_xy − goal‖ ≤ 0.5; dense:
-// exp(−dist)), so rewards[t] scores observations[t]. Keys: observations, actions, rewards,
-// terminals (all 0), timeouts, infos/goal, infos/qpos, infos/qvel.
+// the clip. Rewards are then relabelled, as D4RL's relabel_maze2d_rewards.py does, for the
+// EVALUATION goal (the layout's G cell, the env's default target), not for each row's own goal:
+// sparse 1 if ‖obs_xy − G‖ ≤ 0.5, dense exp(−dist), so rewards[t] scores observations[t] for the
+// task the agent is evaluated on. Keys: observations, actions, rewards, terminals (all 0),
+// timeouts, infos/goal (the row's controller goal), infos/qpos, infos/qvel.
 //
 // One deliberate difference from D4RL's script: after a done row D4RL keeps the stale observation
 // for the next row while the simulator has moved on (so its next row's observation disagrees with

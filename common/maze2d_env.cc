@@ -154,8 +154,8 @@ Observation Maze2dEnv::GetObservation() const {
 
 void Maze2dEnv::SetTarget(double x, double y) { target_ = {x, y}; }
 
-double Maze2dEnv::RewardAt(double x, double y) const {
-  const double dist = std::hypot(x - target_[0], y - target_[1]);
+double Maze2dEnv::RewardAt(double x, double y, const std::array<double, 2>& target) const {
+  const double dist = std::hypot(x - target[0], y - target[1]);
   if (spec_.reward_type == RewardType::kDense) return std::exp(-dist);
   return dist <= kSparseRadius ? 1.0 : 0.0;
 }

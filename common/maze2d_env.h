@@ -63,7 +63,9 @@ class Maze2dEnv {
   void SetTarget(double x, double y);
   std::array<double, 2> target() const { return target_; }
   // Reward for being at position (x, y) with the current target.
-  double RewardAt(double x, double y) const;
+  double RewardAt(double x, double y) const { return RewardAt(x, y, target_); }
+  // Reward for being at position (x, y) with `target`.
+  double RewardAt(double x, double y, const std::array<double, 2>& target) const;
 
   int elapsed_steps() const { return elapsed_steps_; }
   const EnvSpec& spec() const { return spec_; }

@@ -55,24 +55,28 @@ TEST_F(Maze2dDatasetGeneratorTest, ConsecutiveRowsAreRealMujocoTransitions) {
   EXPECT_LT(max_error, 1e-4);
 }
 
-TEST_F(Maze2dDatasetGeneratorTest, RewardsAreRelabelledForEachRowsGoal) {
+// D4RL relabels Maze2D rewards for the evaluation goal (relabel_maze2d_rewards.py: the env's fixed
+// target, the G cell), not for the goal the controller was driving to on that row.
+TEST_F(Maze2dDatasetGeneratorTest, RewardsAreRelabelledForTheEvaluationGoal) {
   const Dataset d = Generate(20000, 1);
-  int64_t positive = 0;
+  const EnvSpec spec = *FindEnvSpec("maze2d-umaze");
+  auto env = std::move(Maze2dEnv::Create(spec)).value();
+  const std::array<double, 2> g = env->target();
+  const MazeLayout& layout = env->layout();
+  EXPECT_DOUBLE_EQ(g[0], layout.goal().row);
+  EXPECT_DOUBLE_EQ(g[1], layout.goal().col);
+  int64_t positive = 0, rewarded_elsewhere = 0;
   for (int64_t t = 0; t < d.size(); ++t) {
-    const double dist = std::hypot(d.observations.at(t, 0) - d.goals.at(t, 0),
-                                   d.observations.at(t, 1) - d.goals.at(t, 1));
+    const double dist = std::hypot(d.observations.at(t, 0) - g[0], d.observations.at(t, 1) - g[1]);
     ASSERT_EQ(d.rewards[t], dist <= 0.5 ? 1.0f : 0.0f) << "row " << t;
     positive += d.rewards[t] > 0;
+    // A row whose own goal was reached far from G earns nothing.
+    const double own = std::hypot(d.observations.at(t, 0) - d.goals.at(t, 0),
+                                  d.observations.at(t, 1) - d.goals.at(t, 1));
+    rewarded_elsewhere += own <= 0.5 && dist > 0.5 && d.rewards[t] > 0;
   }
-  EXPECT_GT(positive, 1000);
-  // A done row is reached at the goal cell, so it is rewarded (unless the limit cut it).
-  for (int64_t t = 0; t < d.size(); ++t) {
-    if (d.timeouts[t] && t > 0 && d.rewards[t] == 0) {
-      const double dist = std::hypot(d.observations.at(t, 0) - d.goals.at(t, 0),
-                                     d.observations.at(t, 1) - d.goals.at(t, 1));
-      EXPECT_GT(dist, 0.5);
-    }
-  }
+  EXPECT_GT(positive, 500);
+  EXPECT_EQ(rewarded_elsewhere, 0);
 }
 
 TEST_F(Maze2dDatasetGeneratorTest, SameSeedSameDataDifferentSeedDifferentData) {
