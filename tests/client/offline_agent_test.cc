@@ -116,7 +116,6 @@ class OfflineAgentTest : public ::testing::Test {
 };
 
 // Stated scores (0 = random, 100 = expert): TD3+BC >= 60 and IQL >= 80 after 3000 updates
-// (a policy that only cloned the data would sit near 50: half the data is random).
 TEST_F(OfflineAgentTest, Td3BcSolvesTheOneDimensionalReachingTask) {
   EXPECT_GE(TrainAndScore(AgentAlgo::kTd3Bc, 3000), 60.0);
 }
