@@ -34,6 +34,20 @@ TEST_F(PolicyEvaluationTest, FreshControllerScoresAboveTheReferenceMaximum) {
   EXPECT_EQ(s.returns.size(), 100u);
 }
 
+// The agent trainer scores policies with this evaluation, so it must reproduce D4RL's reference
+// returns: the reference procedure (one plan kept across episodes) lands on the reference maximum
+// (normalized 100) within 2.5 standard errors of its 100-episode mean (its returns vary a lot: a
+// stale plan either reaches the goal early or never), and the random policy on the minimum.
+TEST_F(PolicyEvaluationTest, ReferenceControllerReproducesTheReferenceMaximumWithinItsNoise) {
+  for (const char* env : {"maze2d-umaze", "maze2d-medium"}) {
+    const EvaluationSummary s = Evaluate(env, "reference-controller", 100);
+    EXPECT_GT(s.normalized_stderr, 0) << env;
+    EXPECT_NEAR(s.normalized_score, 100.0, 2.5 * s.normalized_stderr) << env;
+  }
+  const EvaluationSummary random = Evaluate("maze2d-medium", "random", 200);
+  EXPECT_NEAR(random.normalized_score, 0.0, 2.5 * random.normalized_stderr + 2.0);
+}
+
 TEST_F(PolicyEvaluationTest, SameSeedGivesTheSameReturns) {
   EXPECT_EQ(Evaluate("maze2d-umaze", "random", 20).returns,
             Evaluate("maze2d-umaze", "random", 20).returns);

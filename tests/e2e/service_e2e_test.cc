@@ -516,6 +516,44 @@ TEST_F(ServiceE2eTest, AWorkerReconnectsWhenTheCoordinatorRestartsOnItsAddress) 
   EXPECT_EQ(coordinator_->Wait(seconds(10)), 0) << coordinator_->Stderr();
 }
 
+// `rtdiff agent train --server` streams its synthetic buffer from a coordinator and worker: with
+// --stream-start M updates begin only once all M transitions are in; with the default start they
+// begin after the first share (M/10) and the buffer keeps filling while the agent trains.
+TEST_F(ServiceE2eTest, AgentTrainFillsItsSyntheticBufferFromTheStream) {
+  StartCoordinator(Path("repo"));
+  StartWorker();
+  auto train = [&](const std::string& name, std::vector<std::string> extra) {
+    std::vector<std::string> args = {"agent", "train", "--algo", "td3bc", "--data",
+                                     Path("umaze.hdf5"), "--server", target_, "--model", "maze",
+                                     "--num-transitions", "2000", "--synthesis-seed", "3",
+                                     "--steps", "300", "--eval-every", "100", "--eval-episodes",
+                                     "2", "--hidden", "32", "--batch", "64", "--out", Path(name)};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const std::string log = Path(name + ".log");
+    EXPECT_EQ(RunCli(args, log, seconds(300)), 0) << Slurp(log);
+    return Slurp(Path(name) + "/report.json");
+  };
+  auto number = [](const std::string& json, const std::string& key) {
+    std::smatch m;
+    EXPECT_TRUE(std::regex_search(json, m, std::regex("\"" + key + "\":(-?[0-9.e+-]+)"))) << key;
+    return m.empty() ? -1.0 : std::stod(m[1].str());
+  };
+
+  const std::string all = train("agent-all", {"--stream-start", "2000"});
+  EXPECT_EQ(number(all, "synthetic_at_start"), 2000) << all;
+  EXPECT_EQ(number(all, "synthetic_transitions"), 2000) << all;
+  EXPECT_EQ(number(all, "synthetic_per_batch"), 32) << all;
+  EXPECT_NE(all.find("\"synthetic\":\"stream " + target_ + " model maze seed 3\""),
+            std::string::npos) << all;
+  EXPECT_TRUE(CoordinatorMetricReaches("rtdiff_requests_total{status=\"OK\"}", 1));
+
+  const std::string first_share = train("agent-share", {});
+  const double at_start = number(first_share, "synthetic_at_start");
+  EXPECT_GE(at_start, 200) << first_share;
+  EXPECT_LE(at_start, 2000) << first_share;
+  EXPECT_GE(number(first_share, "synthetic_transitions"), at_start) << first_share;
+}
+
 // `rtdiff bench service` runs its own coordinator and workers; with one worker the outputs must be
 // bit-identical to in-process synthesis, and the JSON line carries the fields.
 TEST_F(ServiceE2eTest, BenchServiceRunsItsClusterAndReportsItsFields) {
