@@ -1,8 +1,6 @@
 // `rtdiff agent train` as a user runs it: real dataset files, a real run directory, real errors.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 
-#include <array>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -12,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "common/d4rl_hdf5.h"
+#include "tests/support/cli_runner.h"
 #include "tests/support/probes.h"
 
 namespace rtdiff {
@@ -19,30 +18,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct RunResult {
-  int exit_code = -1;
-  std::string output;  // stdout and stderr
-};
-
-RunResult RunRtdiff(const std::string& args) {
-  const std::string command = std::string(RTDIFF_BINARY_DIR) + "/bin/rtdiff " + args + " 2>&1";
-  RunResult result;
-  FILE* pipe = popen(command.c_str(), "r");
-  if (pipe == nullptr) return result;
-  std::array<char, 4096> buffer;
-  size_t n;
-  while ((n = fread(buffer.data(), 1, buffer.size(), pipe)) > 0) result.output.append(buffer.data(), n);
-  const int status = pclose(pipe);
-  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return result;
-}
-
-std::string LastLine(const std::string& text) {
-  std::string trimmed = text;
-  while (!trimmed.empty() && trimmed.back() == '\n') trimmed.pop_back();
-  const size_t pos = trimmed.rfind('\n');
-  return pos == std::string::npos ? trimmed : trimmed.substr(pos + 1);
-}
+using testing::LastLine;
+using testing::RunResult;
+using testing::RunRtdiff;
 
 std::string Slurp(const std::string& path) {
   std::ifstream in(path);

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "common/d4rl_hdf5.h"
+#include "tests/support/cli_runner.h"
 #include "common/synthetic_file.h"
 
 namespace rtdiff {
@@ -21,34 +22,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct RunResult {
-  int exit_code = -1;
-  std::string output;  // stdout and stderr
-};
-
-// Runs `rtdiff args` through the shell, with `env` (e.g. "PYTHONPATH=/x") prefixed.
-RunResult RunRtdiff(const std::string& args, const std::string& env = "") {
-  const std::string command =
-      env + " " + std::string(RTDIFF_BINARY_DIR) + "/bin/rtdiff " + args + " 2>&1";
-  RunResult result;
-  FILE* pipe = popen(command.c_str(), "r");
-  if (pipe == nullptr) return result;
-  std::array<char, 4096> buffer;
-  size_t n;
-  while ((n = fread(buffer.data(), 1, buffer.size(), pipe)) > 0) {
-    result.output.append(buffer.data(), n);
-  }
-  const int status = pclose(pipe);
-  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return result;
-}
-
-std::string LastLine(const std::string& text) {
-  std::string trimmed = text;
-  while (!trimmed.empty() && trimmed.back() == '\n') trimmed.pop_back();
-  const size_t pos = trimmed.rfind('\n');
-  return pos == std::string::npos ? trimmed : trimmed.substr(pos + 1);
-}
+using testing::LastLine;
+using testing::RunResult;
+using testing::RunRtdiff;
 
 bool HasPngSignature(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);

@@ -1,8 +1,6 @@
 // End-to-end tests of the `rtdiff` binary: real processes, real files.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 
-#include <array>
 #include <cstdio>
 #include <filesystem>
 #include <string>
@@ -10,36 +8,16 @@
 #include <nlohmann/json.hpp>
 
 #include "common/d4rl_hdf5.h"
+#include "tests/support/cli_runner.h"
 
 namespace rtdiff {
 namespace {
 
 namespace fs = std::filesystem;
 
-struct RunResult {
-  int exit_code = -1;
-  std::string output;  // stdout and stderr
-};
-
-RunResult RunRtdiff(const std::string& args) {
-  const std::string command = std::string(RTDIFF_BINARY_DIR) + "/bin/rtdiff " + args + " 2>&1";
-  RunResult result;
-  FILE* pipe = popen(command.c_str(), "r");
-  if (pipe == nullptr) return result;
-  std::array<char, 4096> buffer;
-  size_t n;
-  while ((n = fread(buffer.data(), 1, buffer.size(), pipe)) > 0) result.output.append(buffer.data(), n);
-  const int status = pclose(pipe);
-  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return result;
-}
-
-std::string LastLine(const std::string& text) {
-  std::string trimmed = text;
-  while (!trimmed.empty() && trimmed.back() == '\n') trimmed.pop_back();
-  const size_t pos = trimmed.rfind('\n');
-  return pos == std::string::npos ? trimmed : trimmed.substr(pos + 1);
-}
+using testing::LastLine;
+using testing::RunResult;
+using testing::RunRtdiff;
 
 class CliTest : public ::testing::Test {
  protected:
