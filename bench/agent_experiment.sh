@@ -45,7 +45,7 @@ PARALLEL="${RTDIFF_EXP_PARALLEL:-2}"
 RTDIFF="$(cd "$BUILD_DIR" && pwd)/bin/rtdiff"
 CONDITIONS="none transition forward forward+det rtdiff"
 mkdir -p "$OUT"
-: > "$OUT/phases.txt"
+touch "$OUT/phases.txt"  # appended per phase; a re-run that skips finished work keeps the max
 
 # Runs the commands in file $1, $PARALLEL at a time; fails if any fails.
 run_parallel() {
@@ -99,6 +99,20 @@ run_parallel "$OUT/synth.cmds"
 phase synthesis "$t0"
 
 t0=$(date +%s)
+echo "== 3b. Synthetic data quality (rtdiff analyze: MuJoCo one-step model error, transition types)"
+: > "$OUT/analyze.cmds"
+for env in $ENVS; do
+  for spec in "transition transition" "forward forward" "forward+det forward" "rtdiff reverse"; do
+    set -- $spec
+    json="$OUT/$env/analysis-$1.json"
+    [ -s "$json" ] && continue
+    echo "set -o pipefail; \"$RTDIFF\" analyze --model \"$OUT/$env/models/$2\" --data \"$OUT/$env/data.hdf5\" --synthetic \"$OUT/$env/synthetic-$1.hdf5\" --json 2> \"$json.log\" | tail -n 1 > \"$json\"" >> "$OUT/analyze.cmds"
+  done
+done
+run_parallel "$OUT/analyze.cmds"
+phase synthetic_analysis "$t0"
+
+t0=$(date +%s)
 echo "== 4. RL runs ($UPDATES updates, eval every $EVAL_EVERY with $EVAL_EPISODES episodes)"
 : > "$OUT/agent.cmds"
 for seed in $SEEDS; do
@@ -125,7 +139,10 @@ out, md, envs, algos, conds, seeds = sys.argv[1], sys.argv[2], *[a.split() for a
 budget = dict(data_steps=$DATA_STEPS, diffusion_steps=$DIFFUSION_STEPS, width=$WIDTH, depth=$DEPTH,
               synthetic=$SYNTHETIC, updates=$UPDATES, eval_every=$EVAL_EVERY,
               eval_episodes=$EVAL_EPISODES, parallel=$PARALLEL)
-phases = dict(l.split() for l in open(os.path.join(out, "phases.txt")))
+phases = {}
+for l in open(os.path.join(out, "phases.txt")):
+    k, v = l.split()
+    phases[k] = max(phases.get(k, 0), int(v))
 def stats(xs):
     m = sum(xs) / len(xs)
     s = math.sqrt(sum((x - m) ** 2 for x in xs) / (len(xs) - 1)) if len(xs) > 1 else 0.0
@@ -163,7 +180,26 @@ for env in envs:
                 row += f" {m:.1f} ± {s:.1f} ({m - base:+.1f}, {rel}) |"
         lines.append(row)
     lines.append("")
-lines += ["Best evaluation during the run (mean ± std), for reference:", ""]
+lines += ["The synthetic data itself (rtdiff analyze on each condition's file; model error = "
+          "‖T(s, a) − s'‖ with MuJoCo's T, over all four state dims; a real transition's is 0; "
+          "dataset steps move the position by 0.03 on average):", "",
+          "| env | synthetic data | mean length | model error mean (median) | mean ‖Δxy‖ per step | In2Out |",
+          "| --- | --- | ---: | ---: | ---: | ---: |"]
+for env in envs:
+    import h5py, numpy as np
+    for cond in conds:
+        if cond == "none":
+            continue
+        a = json.load(open(os.path.join(out, env, f"analysis-{cond}.json")))
+        with h5py.File(os.path.join(out, env, f"synthetic-{cond}.hdf5"), "r") as f:
+            step = float(np.linalg.norm(f["next_observations"][:, :2] - f["observations"][:, :2], axis=1).mean())
+        lines.append(f"| {env} | {names[cond]} | {a['mean_length']:.2f} | {a['model_error_mean']:.3f} "
+                     f"({a['model_error_median']:.3f}) | {step:.3f} | {a['transition_types']['in2out']:.3f} |")
+    with h5py.File(os.path.join(out, env, "data.hdf5"), "r") as f:
+        o = f["observations"][:, :2]
+        real_step = float(np.linalg.norm(o[1:] - o[:-1], axis=1).mean())
+    lines.append(f"| {env} | (real data) | | 0 | {real_step:.3f} | |")
+lines += ["", "Best evaluation during the run (mean ± std), for reference:", ""]
 for env in envs:
     lines.append(f"- {env}: " + "; ".join(
         f"{algo} {cond} {cells[(env, algo, cond)]['best'][0]:.1f} ± {cells[(env, algo, cond)]['best'][1]:.1f}"
