@@ -89,13 +89,22 @@ absl::StatusOr<AgentBenchResult> RunAgentBenchmark(const AgentBenchOptions& o) {
   if (o.batch < 1) return bad("batch", o.batch);
   if (o.hidden < 1) return bad("hidden", o.hidden);
   if (o.concurrent < 1) return bad("concurrent", o.concurrent);
-  KeepLargeBuffersInHeap();  // every update frees and reallocates 0.25-0.5 MiB tensors
   RTDIFF_RETURN_IF_ERROR(ConfigureComputeThreads(1));
   RTDIFF_ASSIGN_OR_RETURN(Fixture fixture, MakeFixture(o));
 
   AgentBenchResult result;
   result.options = o;
+  static bool heap_tuned = false;  // mallopt cannot be undone: measure the defaults once, first
+  if (!heap_tuned) {
+    RTDIFF_ASSIGN_OR_RETURN(result.untuned_single_updates_per_s,
+                            TrainOne(o, algo, 0, *fixture.replay));
+    KeepLargeBuffersInHeap();  // every update frees and reallocates 0.25-0.5 MiB tensors
+    heap_tuned = true;
+  }
   RTDIFF_ASSIGN_OR_RETURN(result.single_updates_per_s, TrainOne(o, algo, 0, *fixture.replay));
+  if (result.untuned_single_updates_per_s > 0) {
+    result.heap_tuning_speedup = result.single_updates_per_s / result.untuned_single_updates_per_s;
+  }
 
   std::vector<absl::StatusOr<double>> rates(static_cast<size_t>(o.concurrent), 0.0);
   std::vector<std::thread> threads;

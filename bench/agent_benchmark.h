@@ -2,6 +2,9 @@
 // machine, alone and with several seeds training at once.
 //
 // One RunAgentBenchmark call, in one process and one run:
+//   0. untuned (first call in a process only): the single-agent run of step 1 with glibc's
+//      default malloc thresholds, before KeepLargeBuffersInHeap() (heap_tuning.h) is applied;
+//      heap_tuning_speedup = single / untuned.
 //   1. single: one agent (seed 0) runs `warmup` then `updates` updates at `batch` on batches drawn
 //      by MixedReplay from a real and a synthetic store of random Maze2D-sized transitions
 //      (synthetic share 0.5, so the replay path is timed too): updates per second.
@@ -37,6 +40,8 @@ struct AgentBenchOptions {
 
 struct AgentBenchResult {
   AgentBenchOptions options;
+  double untuned_single_updates_per_s = 0;  // 0 when the heap was already tuned
+  double heap_tuning_speedup = 0;
   double single_updates_per_s = 0;
   std::vector<double> per_seed_updates_per_s;  // step 2, one per agent
   double aggregate_updates_per_s = 0;

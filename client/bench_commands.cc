@@ -237,7 +237,11 @@ absl::Status RunAgentBench(const AgentFlags& f) {
               o.algo.c_str(), static_cast<long long>(o.batch), static_cast<long long>(o.hidden),
               static_cast<long long>(o.obs_dim), static_cast<long long>(o.action_dim),
               static_cast<long long>(o.updates), static_cast<long long>(o.warmup));
-  std::printf("  one agent alone:            %8.1f updates/s\n", r.single_updates_per_s);
+  if (r.untuned_single_updates_per_s > 0) {
+    std::printf("  one agent, glibc heap:      %8.1f updates/s\n", r.untuned_single_updates_per_s);
+  }
+  std::printf("  one agent alone:            %8.1f updates/s (%.2fx with glibc's heap defaults)\n",
+              r.single_updates_per_s, r.heap_tuning_speedup);
   for (size_t k = 0; k < r.per_seed_updates_per_s.size(); ++k) {
     std::printf("  %d at once, seed %zu:         %8.1f updates/s\n", o.concurrent, k,
                 r.per_seed_updates_per_s[k]);
@@ -251,6 +255,8 @@ absl::Status RunAgentBench(const AgentFlags& f) {
                         {"updates", o.updates},
                         {"warmup", o.warmup},
                         {"concurrent", o.concurrent},
+                        {"untuned_single_updates_per_s", r.untuned_single_updates_per_s},
+                        {"heap_tuning_speedup", r.heap_tuning_speedup},
                         {"single_updates_per_s", r.single_updates_per_s},
                         {"per_seed_updates_per_s", r.per_seed_updates_per_s},
                         {"aggregate_updates_per_s", r.aggregate_updates_per_s},
