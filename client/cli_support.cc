@@ -74,6 +74,7 @@ ProgressBar::ProgressBar(std::string label, int64_t total)
 
 void ProgressBar::Update(int64_t done, const std::string& extra) {
   last_done_ = done;
+  last_extra_ = extra;
   if (!enabled_) return;
   const auto now = std::chrono::steady_clock::now();
   if (now - last_draw_ < std::chrono::milliseconds(100) && done < total_) return;
@@ -84,7 +85,7 @@ void ProgressBar::Update(int64_t done, const std::string& extra) {
 void ProgressBar::Finish() {
   if (!enabled_ || finished_) return;
   finished_ = true;
-  Draw(last_done_, "");
+  Draw(last_done_, last_extra_);
   std::fputc('\n', stderr);
 }
 

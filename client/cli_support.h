@@ -39,7 +39,7 @@ class ProgressBar {
   ProgressBar(std::string label, int64_t total);
   // Redraws at most ~10 times a second; `extra` is appended (e.g. "loss 0.12").
   void Update(int64_t done, const std::string& extra = "");
-  // Draws the final state and ends the line.
+  // Draws the final state (with the last `extra`) and ends the line.
   void Finish();
 
  private:
@@ -48,6 +48,7 @@ class ProgressBar {
   std::string label_;
   int64_t total_;
   int64_t last_done_ = 0;
+  std::string last_extra_;
   bool enabled_;
   bool finished_ = false;
   std::chrono::steady_clock::time_point start_;
