@@ -1,31 +1,39 @@
 #!/usr/bin/env bash
-# The paper's Maze2D experiment (issue 6): TD3+BC and IQL trained on the real dataset alone and
-# with four kinds of synthetic data, on the same dataset, the same diffusion budget and the same
-# synthetic count, several seeds each. Writes the table into docs/results.md (between the
-# "agent-experiment" markers) and every artefact under out_dir.
+# The paper's Maze2D experiment (issues 6 and 11): TD3+BC and IQL trained on the real dataset
+# alone and with each kind of synthetic data, on the same dataset, the same diffusion budget and
+# the same synthetic count, several seeds each. Writes the tables into docs/results.md (between
+# the "agent-experiment" markers) and every artefact under out_dir. Resumable: a re-run skips
+# every dataset, model, file and RL run that exists, so it can run in several sittings; the table
+# says how many runs of the plan are done.
 #
 #   bash bench/agent_experiment.sh [build_dir] [out_dir] [results_md]
 #
-# Conditions (each a synthetic file shared by every algorithm and seed of an env):
-#   none         the real dataset only
-#   transition   SynthER-style: a transition-level model (one (s, a, r, s') per sample), no
-#                detector, i.i.d. noise
-#   forward      ATraDiff-style forward trajectories (horizon 32) from dataset states, no detector
-#   forward+det  the same model, cut by the OOD detector
-#   rtdiff       RTDiff: reverse trajectories (horizon 32), detector, noise control
+# Conditions (RTDIFF_EXP_CONDITIONS; each a synthetic file shared by every algorithm and seed):
+#   none            the real dataset only
+#   transition      SynthER-style: a transition-level model, no detector, i.i.d. noise
+#   forward         ATraDiff-style forward trajectories (horizon 32), no detector
+#   forward+det     the same model, cut by the OOD detector
+#   rtdiff          RTDiff: reverse trajectories (horizon 32), detector, noise control
+#   rtdiff-sim      DIAGNOSTIC, not the paper's method: rtdiff's (s, a) with s' from MuJoCo and r
+#                   from the env (`rtdiff dataset resimulate`)
+# and, for isolating causes (one run per candidate), not in the default list:
+#   rtdiff-envr     rtdiff with `--rewards env`
+#   rtdiff-share25  rtdiff's file at synthetic share 0.25 instead of 0.5
+#   rtdiff-dism1    rtdiff cut at dis_M 1.0 instead of 1.5 (shorter trajectories)
 #
-# Budget (environment variables; defaults sized for a 2-core machine, ~75 min):
+# Budget (environment variables; defaults: docs/results.md "The budget curve"):
 #   RTDIFF_EXP_ENVS            "maze2d-umaze maze2d-medium"
 #   RTDIFF_EXP_DATA_STEPS      dataset rows per env (default 1000000; D4RL: 1M umaze, 2M medium)
 #   RTDIFF_EXP_DIFFUSION_STEPS 16000    optimiser steps of every diffusion model
 #   RTDIFF_EXP_WIDTH / _DEPTH  256 / 3  denoiser size of every diffusion model
 #   RTDIFF_EXP_SYNTHETIC       100000   synthetic transitions per condition
-#   RTDIFF_EXP_UPDATES         15000    RL updates per run (CORL: 1M)
-#   RTDIFF_EXP_EVAL_EVERY      2500     RL evaluation interval
-#   RTDIFF_EXP_EVAL_EPISODES   20       episodes per evaluation
+#   RTDIFF_EXP_UPDATES         50000    RL updates per run (CORL: 1M)
+#   RTDIFF_EXP_EVAL_EVERY      5000     RL evaluation interval
+#   RTDIFF_EXP_EVAL_EPISODES   50       episodes per evaluation (the final one included)
 #   RTDIFF_EXP_SEEDS           "0 1 2"
 #   RTDIFF_EXP_ALGOS           "td3bc iql"
 #   RTDIFF_EXP_PARALLEL        2        runs at once (one compute thread each)
+#   RTDIFF_EXP_TABLE_ONLY      1 = only rebuild the tables from what exists
 set -euo pipefail
 BUILD_DIR="${1:-build}"
 OUT="${2:-out/agent_experiment}"
@@ -36,16 +44,43 @@ DIFFUSION_STEPS="${RTDIFF_EXP_DIFFUSION_STEPS:-16000}"
 WIDTH="${RTDIFF_EXP_WIDTH:-256}"
 DEPTH="${RTDIFF_EXP_DEPTH:-3}"
 SYNTHETIC="${RTDIFF_EXP_SYNTHETIC:-100000}"
-UPDATES="${RTDIFF_EXP_UPDATES:-15000}"
-EVAL_EVERY="${RTDIFF_EXP_EVAL_EVERY:-2500}"
-EVAL_EPISODES="${RTDIFF_EXP_EVAL_EPISODES:-20}"
+UPDATES="${RTDIFF_EXP_UPDATES:-50000}"
+EVAL_EVERY="${RTDIFF_EXP_EVAL_EVERY:-5000}"
+EVAL_EPISODES="${RTDIFF_EXP_EVAL_EPISODES:-50}"
 SEEDS="${RTDIFF_EXP_SEEDS:-0 1 2}"
 ALGOS="${RTDIFF_EXP_ALGOS:-td3bc iql}"
 PARALLEL="${RTDIFF_EXP_PARALLEL:-2}"
+CONDITIONS="${RTDIFF_EXP_CONDITIONS:-none transition forward forward+det rtdiff rtdiff-sim}"
+TABLE_ONLY="${RTDIFF_EXP_TABLE_ONLY:-0}"
 RTDIFF="$(cd "$BUILD_DIR" && pwd)/bin/rtdiff"
-CONDITIONS="none transition forward forward+det rtdiff"
 mkdir -p "$OUT"
 touch "$OUT/phases.txt"  # appended per phase; a re-run that skips finished work keeps the max
+
+# Per condition: the model it samples, its synthesize flags, its RL flags, and the file it reads
+# (rtdiff-share25 reuses rtdiff's file; rtdiff-sim is derived from it).
+cond_model() {
+  case "$1" in
+    none) echo "" ;;
+    transition) echo transition ;;
+    forward | forward+det) echo forward ;;
+    *) echo reverse ;;
+  esac
+}
+cond_synth_flags() {
+  case "$1" in
+    transition | forward) echo "--no-ood --no-noise-control" ;;
+    forward+det) echo "--no-noise-control" ;;
+    rtdiff-envr) echo "--rewards env" ;;
+    rtdiff-dism1) echo "--dis-m 1.0" ;;
+    *) echo "" ;;
+  esac
+}
+cond_agent_flags() { [ "$1" = rtdiff-share25 ] && echo "--synthetic-ratio 0.25" || echo ""; }
+cond_file() {
+  local env="$1" cond="$2"
+  [ "$cond" = rtdiff-share25 ] && cond=rtdiff
+  echo "$OUT/$env/synthetic-$cond.hdf5"
+}
 
 # Runs the commands in file $1, $PARALLEL at a time; fails if any fails.
 run_parallel() {
@@ -55,6 +90,7 @@ phase() {  # phase NAME START_EPOCH
   echo "$1 $(( $(date +%s) - $2 ))" >> "$OUT/phases.txt"
 }
 
+if [ "$TABLE_ONLY" != 1 ]; then
 t0=$(date +%s)
 echo "== 1. Datasets ($DATA_STEPS rows each, D4RL's procedure, action noise 0.5)"
 for env in $ENVS; do
@@ -69,11 +105,12 @@ t0=$(date +%s)
 echo "== 2. Diffusion models (W$WIDTH depth $DEPTH, $DIFFUSION_STEPS steps, batch 256, 1 thread each)"
 : > "$OUT/train.cmds"
 for env in $ENVS; do
-  for spec in "transition transition 1" "forward forward 32" "reverse reverse 32"; do
-    set -- $spec
-    dir="$OUT/$env/models/$1"
+  for model in $(for c in $CONDITIONS; do cond_model "$c"; done | sort -u); do
+    dir="$OUT/$env/models/$model"
     [ -f "$dir/manifest.json" ] && continue
-    echo "\"$RTDIFF\" train --data \"$OUT/$env/data.hdf5\" --out \"$dir\" --overwrite --direction $2 --horizon $3 --width $WIDTH --depth $DEPTH --steps $DIFFUSION_STEPS --batch 256 --seed 0 --threads 1 > \"$OUT/$env/train-$1.log\" 2>&1" >> "$OUT/train.cmds"
+    horizon=32
+    [ "$model" = transition ] && horizon=1
+    echo "\"$RTDIFF\" train --data \"$OUT/$env/data.hdf5\" --out \"$dir\" --overwrite --direction $model --horizon $horizon --width $WIDTH --depth $DEPTH --steps $DIFFUSION_STEPS --batch 256 --seed 0 --threads 1 > \"$OUT/$env/train-$model.log\" 2>&1" >> "$OUT/train.cmds"
   done
 done
 run_parallel "$OUT/train.cmds"
@@ -83,30 +120,31 @@ t0=$(date +%s)
 echo "== 3. Synthetic data ($SYNTHETIC transitions per condition)"
 : > "$OUT/synth.cmds"
 for env in $ENVS; do
-  for spec in "transition transition --no-ood --no-noise-control" \
-              "forward forward --no-ood --no-noise-control" \
-              "forward+det forward --no-noise-control" \
-              "rtdiff reverse"; do
-    set -- $spec
-    cond="$1" model="$2"
-    shift 2
-    file="$OUT/$env/synthetic-$cond.hdf5"
+  for cond in $CONDITIONS; do
+    case "$cond" in none | rtdiff-share25 | rtdiff-sim) continue ;; esac
+    file="$(cond_file "$env" "$cond")"
     [ -f "$file" ] && continue
-    echo "\"$RTDIFF\" synthesize --model \"$OUT/$env/models/$model\" --num-transitions $SYNTHETIC --seed 1 --threads 1 $* --out \"$file\" > \"$file.log\" 2>&1" >> "$OUT/synth.cmds"
+    echo "\"$RTDIFF\" synthesize --model \"$OUT/$env/models/$(cond_model "$cond")\" --num-transitions $SYNTHETIC --seed 1 --threads 1 $(cond_synth_flags "$cond") --out \"$file\" > \"$file.log\" 2>&1" >> "$OUT/synth.cmds"
   done
 done
 run_parallel "$OUT/synth.cmds"
+for env in $ENVS; do
+  sim="$(cond_file "$env" rtdiff-sim)"
+  if [[ " $CONDITIONS " == *" rtdiff-sim "* ]] && [ ! -f "$sim" ]; then
+    "$RTDIFF" dataset resimulate --synthetic "$(cond_file "$env" rtdiff)" --out "$sim" | tail -n 1
+  fi
+done
 phase synthesis "$t0"
 
 t0=$(date +%s)
-echo "== 3b. Synthetic data quality (rtdiff analyze: MuJoCo one-step model error, transition types)"
+echo "== 3b. Synthetic data quality (rtdiff analyze: MuJoCo one-step model error, step length, transition types)"
 : > "$OUT/analyze.cmds"
 for env in $ENVS; do
-  for spec in "transition transition" "forward forward" "forward+det forward" "rtdiff reverse"; do
-    set -- $spec
-    json="$OUT/$env/analysis-$1.json"
+  for cond in $CONDITIONS; do
+    case "$cond" in none | rtdiff-share25) continue ;; esac
+    json="$OUT/$env/analysis-$cond.json"
     [ -s "$json" ] && continue
-    echo "set -o pipefail; \"$RTDIFF\" analyze --model \"$OUT/$env/models/$2\" --data \"$OUT/$env/data.hdf5\" --synthetic \"$OUT/$env/synthetic-$1.hdf5\" --json 2> \"$json.log\" | tail -n 1 > \"$json\"" >> "$OUT/analyze.cmds"
+    echo "set -o pipefail; \"$RTDIFF\" analyze --model \"$OUT/$env/models/$(cond_model "$cond")\" --data \"$OUT/$env/data.hdf5\" --synthetic \"$(cond_file "$env" "$cond")\" --json 2> \"$json.log\" | tail -n 1 > \"$json\"" >> "$OUT/analyze.cmds"
   done
 done
 run_parallel "$OUT/analyze.cmds"
@@ -114,6 +152,7 @@ phase synthetic_analysis "$t0"
 
 t0=$(date +%s)
 echo "== 4. RL runs ($UPDATES updates, eval every $EVAL_EVERY with $EVAL_EPISODES episodes)"
+# Seed-major, so a partial run of the script has every cell at a lower seed count.
 : > "$OUT/agent.cmds"
 for seed in $SEEDS; do
   for env in $ENVS; do
@@ -122,7 +161,7 @@ for seed in $SEEDS; do
         run="$OUT/$env/runs/$algo-$cond-$seed"
         [ -f "$run/report.json" ] && continue
         extra=""
-        [ "$cond" != none ] && extra="--synthetic \"$OUT/$env/synthetic-$cond.hdf5\""
+        [ "$cond" != none ] && extra="--synthetic \"$(cond_file "$env" "$cond")\" $(cond_agent_flags "$cond")"
         echo "\"$RTDIFF\" agent train --algo $algo --data \"$OUT/$env/data.hdf5\" $extra --steps $UPDATES --eval-every $EVAL_EVERY --eval-episodes $EVAL_EPISODES --seed $seed --out \"$run\" > \"$run.log\" 2>&1" >> "$OUT/agent.cmds"
         mkdir -p "$OUT/$env/runs"
       done
@@ -131,10 +170,11 @@ for seed in $SEEDS; do
 done
 run_parallel "$OUT/agent.cmds"
 phase rl_runs "$t0"
+fi
 
-echo "== 5. Table -> $RESULTS_MD"
+echo "== 5. Tables -> $RESULTS_MD"
 /usr/bin/python3 - "$OUT" "$RESULTS_MD" "$ENVS" "$ALGOS" "$CONDITIONS" "$SEEDS" <<PY
-import glob, json, math, os, sys
+import json, math, os, random, sys
 out, md, envs, algos, conds, seeds = sys.argv[1], sys.argv[2], *[a.split() for a in sys.argv[3:]]
 budget = dict(data_steps=$DATA_STEPS, diffusion_steps=$DIFFUSION_STEPS, width=$WIDTH, depth=$DEPTH,
               synthetic=$SYNTHETIC, updates=$UPDATES, eval_every=$EVAL_EVERY,
@@ -143,75 +183,105 @@ phases = {}
 for l in open(os.path.join(out, "phases.txt")):
     k, v = l.split()
     phases[k] = max(phases.get(k, 0), int(v))
-def stats(xs):
-    m = sum(xs) / len(xs)
-    s = math.sqrt(sum((x - m) ** 2 for x in xs) / (len(xs) - 1)) if len(xs) > 1 else 0.0
-    return m, s
-cells, ups = {}, []
+def mean(xs):
+    return sum(xs) / len(xs)
+def std(xs):
+    m = mean(xs)
+    return math.sqrt(sum((x - m) ** 2 for x in xs) / (len(xs) - 1)) if len(xs) > 1 else 0.0
+def bootstrap_diff(a, b, n=10000, seed=0):
+    """95% percentile interval of mean(a) − mean(b), resampling each group's seeds."""
+    rng = random.Random(seed)
+    diffs = sorted(mean(rng.choices(a, k=len(a))) - mean(rng.choices(b, k=len(b))) for _ in range(n))
+    return diffs[int(0.025 * n)], diffs[int(0.975 * n) - 1]
+runs, ups, planned, done = {}, [], 0, 0
 for env in envs:
     for algo in algos:
         for cond in conds:
-            reps = [json.load(open(os.path.join(out, env, "runs", f"{algo}-{cond}-{s}", "report.json")))
-                    for s in seeds]
-            cells[(env, algo, cond)] = dict(final=stats([r["final_score"] for r in reps]),
-                                            best=stats([r["best_score"] for r in reps]),
-                                            n=len(reps))
+            reps = []
+            for s in seeds:
+                planned += 1
+                path = os.path.join(out, env, "runs", f"{algo}-{cond}-{s}", "report.json")
+                if os.path.exists(path):
+                    reps.append(json.load(open(path)))
+            done += len(reps)
+            runs[(env, algo, cond)] = reps
             ups += [r["updates_per_s"] for r in reps]
+def finals(env, algo, cond):
+    return [r["final_score"] for r in runs[(env, algo, cond)]]
+def last3(env, algo, cond):
+    return [mean([p["normalized_score"] for p in r["curve"][-3:]]) for r in runs[(env, algo, cond)]]
 names = {"none": "no augmentation", "transition": "transition-level (SynthER-style)",
          "forward": "forward trajectories (ATraDiff-style)", "forward+det": "forward + detector",
-         "rtdiff": "RTDiff (reverse + detector + noise control)"}
+         "rtdiff": "RTDiff (reverse + detector + noise control)",
+         "rtdiff-sim": "*diagnostic:* RTDiff, simulator-corrected s′ and r",
+         "rtdiff-envr": "RTDiff, `--rewards env`", "rtdiff-share25": "RTDiff, synthetic share 0.25",
+         "rtdiff-dism1": "RTDiff, dis_M 1.0"}
+state = "complete" if done == planned else f"PARTIAL: {done} of {planned} runs done"
 lines = ["<!-- agent-experiment:begin (written by bench/agent_experiment.sh; edits here are replaced) -->",
-         "", "### Offline RL on real + synthetic data (issue 6)", "",
-         "Final D4RL normalized score (last evaluation), mean ± std over seeds "
-         f"{', '.join(seeds)}; in brackets the change over no augmentation in points and in percent "
-         "(the paper reports the relative increase).", ""]
+         "", "### Offline RL on real + synthetic data (issues 6 and 11)", "",
+         f"State: **{state}**. D4RL normalized score of the last evaluation ({budget['eval_episodes']} "
+         "episodes), mean ± std over the seeds done (n); *last 3*: the mean of the last three "
+         "evaluations; *Δ*: the difference of the final means from no augmentation, with a 95% "
+         "bootstrap interval (seeds resampled within each condition, 10,000 draws).", ""]
 for env in envs:
-    lines += [f"**{env}**", "", "| synthetic data | " + " | ".join(f"{a.upper() if a=='iql' else 'TD3+BC'}" for a in algos) + " |",
-              "| --- |" + " ---: |" * len(algos)]
+    head = "| synthetic data |"
+    rule = "| --- |"
+    for a in algos:
+        an = "IQL" if a == "iql" else "TD3+BC"
+        head += f" {an} final | {an} last 3 | {an} Δ [95% CI] |"
+        rule += " ---: | ---: | ---: |"
+    lines += [f"**{env}**", "", head, rule]
     for cond in conds:
-        row = f"| {names[cond]} |"
+        row = f"| {names.get(cond, cond)} |"
         for algo in algos:
-            m, s = cells[(env, algo, cond)]["final"]
-            if cond == "none":
-                row += f" {m:.1f} ± {s:.1f} |"
+            f, l3 = finals(env, algo, cond), last3(env, algo, cond)
+            if not f:
+                row += " — | — | — |"
+                continue
+            row += f" {mean(f):.1f} ± {std(f):.1f} (n={len(f)}) | {mean(l3):.1f} |"
+            base = finals(env, algo, "none")
+            if cond == "none" or not base:
+                row += " |"
             else:
-                base = cells[(env, algo, "none")]["final"][0]
-                rel = f"{100 * (m - base) / abs(base):+.0f}%" if abs(base) > 1e-9 else "n/a"
-                row += f" {m:.1f} ± {s:.1f} ({m - base:+.1f}, {rel}) |"
+                lo, hi = bootstrap_diff(f, base)
+                row += f" {mean(f) - mean(base):+.1f} [{lo:+.1f}, {hi:+.1f}] |"
         lines.append(row)
     lines.append("")
-lines += ["The synthetic data itself (rtdiff analyze on each condition's file; model error = "
-          "‖T(s, a) − s'‖ with MuJoCo's T, over all four state dims; a real transition's is 0; "
-          "dataset steps move the position by 0.03 on average):", "",
-          "| env | synthetic data | mean length | model error mean (median) | mean ‖Δxy‖ per step | In2Out |",
+lines += ["The synthetic data itself (`rtdiff analyze` on each condition's file; model error = "
+          "‖T(s, a) − s′‖² with MuJoCo's T over the four state dims, a real transition's is ~1e-13; "
+          "step length = mean ‖s′_xy − s_xy‖ over the dataset's):", "",
+          "| env | synthetic data | mean length | model error median (mean) | step length / real | In2Out |",
           "| --- | --- | ---: | ---: | ---: | ---: |"]
 for env in envs:
-    import h5py, numpy as np
     for cond in conds:
-        if cond == "none":
+        path = os.path.join(out, env, f"analysis-{cond}.json")
+        if cond in ("none", "rtdiff-share25") or not os.path.exists(path):
             continue
-        a = json.load(open(os.path.join(out, env, f"analysis-{cond}.json")))
-        with h5py.File(os.path.join(out, env, f"synthetic-{cond}.hdf5"), "r") as f:
-            step = float(np.linalg.norm(f["next_observations"][:, :2] - f["observations"][:, :2], axis=1).mean())
-        lines.append(f"| {env} | {names[cond]} | {a['mean_length']:.2f} | {a['model_error_mean']:.3f} "
-                     f"({a['model_error_median']:.3f}) | {step:.3f} | {a['transition_types']['in2out']:.3f} |")
-    with h5py.File(os.path.join(out, env, "data.hdf5"), "r") as f:
-        o = f["observations"][:, :2]
-        real_step = float(np.linalg.norm(o[1:] - o[:-1], axis=1).mean())
-    lines.append(f"| {env} | (real data) | | 0 | {real_step:.3f} | |")
-lines += ["", "Best evaluation during the run (mean ± std), for reference:", ""]
+        a = json.load(open(path))
+        t = a["transition_types"]
+        lines.append(f"| {env} | {names.get(cond, cond)} | {a['mean_length']:.2f} | "
+                     f"{a['model_error_median']:.3g} ({a['model_error_mean']:.3g}) | "
+                     f"{a['step_length_ratio']:.2f} | {t['in2out']:.3f} |")
+lines += ["", "Best evaluation during the run (mean over seeds), for reference:", ""]
 for env in envs:
     lines.append(f"- {env}: " + "; ".join(
-        f"{algo} {cond} {cells[(env, algo, cond)]['best'][0]:.1f} ± {cells[(env, algo, cond)]['best'][1]:.1f}"
-        for algo in algos for cond in conds))
+        f"{algo} {cond} {mean([r['best_score'] for r in runs[(env, algo, cond)]]):.1f}"
+        for algo in algos for cond in conds if runs[(env, algo, cond)]))
+train_minutes = {}
+for env in envs:
+    for model in ("transition", "forward", "reverse"):
+        p = os.path.join(out, env, "models", model, "manifest.json")
+        if os.path.exists(p):
+            train_minutes[f"{env} {model}"] = json.load(open(p))["training"]["seconds"] / 60
 lines += ["", "Budgets (one run of the script on this 2-core machine):", "",
           f"- dataset: {budget['data_steps']:,} rows per env (D4RL procedure, action noise 0.5, rewards for the evaluation goal)",
-          f"- diffusion: every model W{budget['width']} depth {budget['depth']}, {budget['diffusion_steps']:,} steps at batch 256 "
-          "(transition model horizon 1, trajectory models horizon 32)",
-          f"- synthetic: {budget['synthetic']:,} transitions per condition, synthetic share 0.5 of every batch of 256",
+          f"- diffusion: every model W{budget['width']} depth {budget['depth']}, {budget['diffusion_steps']:,} steps at batch 256, "
+          "the default window encoding (transition model horizon 1, trajectory models horizon 32); training minutes "
+          + ", ".join(f"{k} {v:.0f}" for k, v in train_minutes.items()),
+          f"- synthetic: {budget['synthetic']:,} transitions per condition, synthetic share 0.5 of every batch of 256 unless the row says otherwise",
           f"- RL: {budget['updates']:,} updates per run (CORL: 1,000,000), evaluation every {budget['eval_every']:,} updates "
-          f"with {budget['eval_episodes']} episodes; {budget['parallel']} runs at once, "
-          f"{sum(ups) / len(ups):.0f} updates/s per run on average",
+          f"with {budget['eval_episodes']} episodes; {budget['parallel']} runs at once"
+          + (f", {mean(ups):.0f} updates/s per run on average" if ups else ""),
           "- wall time: " + ", ".join(f"{k.replace('_', ' ')} {int(v) // 60} min {int(v) % 60} s" for k, v in phases.items()),
           "", "<!-- agent-experiment:end -->"]
 block = "\n".join(lines) + "\n"
@@ -222,7 +292,8 @@ if begin >= 0 and end > begin:
 else:
     text = text.rstrip("\n") + "\n\n" + block
 open(md, "w").write(text)
-json.dump({"budget": budget, "phases": phases,
-           "cells": {"/".join(k): v for k, v in cells.items()}}, open(os.path.join(out, "summary.json"), "w"), indent=1)
+summary = {"budget": budget, "phases": phases, "state": state,
+           "cells": {"/".join(k): {"final": finals(*k), "last3": last3(*k)} for k in runs}}
+json.dump(summary, open(os.path.join(out, "summary.json"), "w"), indent=1)
 print(block)
 PY

@@ -251,6 +251,8 @@ NormalizerStats IdentityStats(const SamplerBenchOptions& o) {
   stats.obs_std.assign(static_cast<size_t>(o.obs_dim), 1.0f);
   stats.action_mean.assign(static_cast<size_t>(o.action_dim), 0.0f);
   stats.action_std.assign(static_cast<size_t>(o.action_dim), 1.0f);
+  stats.delta_mean.assign(static_cast<size_t>(o.obs_dim), 0.0f);
+  stats.delta_std.assign(static_cast<size_t>(o.obs_dim), 1.0f);
   stats.reward_std = 1.0f;
   stats.terminal_std = 1.0f;
   return stats;

@@ -55,6 +55,8 @@ absl::Status WriteUntrainedCheckpoint(const std::string& dir, int64_t width, int
   stats.obs_std = {1.0f, 1.0f, 2.0f, 2.0f};
   stats.action_mean = {0.0f, 0.0f};
   stats.action_std = {0.7f, 0.7f};
+  stats.delta_mean = {0.0f, 0.0f, 0.0f, 0.0f};
+  stats.delta_std = {0.03f, 0.03f, 0.2f, 0.2f};
   stats.reward_std = 0.3f;
   RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<DiffusionModel> model,
                           DiffusionModel::Create(spec, stats, seed));

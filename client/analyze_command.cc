@@ -253,6 +253,14 @@ nlohmann::json ReportJson(const AnalysisReport& r, const Inputs& in, const Analy
   j["real_model_error_mean"] = OrNull(r.real_model_error, &ModelErrorStats::mean);
   j["real_model_error_normalized_mean"] =
       OrNull(r.real_model_error, &ModelErrorStats::normalized_mean);
+  j["mean_step_length"] = OrNull(r.model_error, &ModelErrorStats::mean_step_length);
+  j["real_mean_step_length"] = OrNull(r.real_model_error, &ModelErrorStats::mean_step_length);
+  j["wall_penetration"] = OrNull(r.model_error, &ModelErrorStats::wall_penetration);
+  j["real_wall_penetration"] = OrNull(r.real_model_error, &ModelErrorStats::wall_penetration);
+  j["step_length_ratio"] =
+      r.model_error.has_value() && r.real_model_error->mean_step_length > 0
+          ? nlohmann::json(r.model_error->mean_step_length / r.real_model_error->mean_step_length)
+          : nlohmann::json(nullptr);
   if (r.transition_types.has_value()) {
     const TransitionTypeStats& t = *r.transition_types;
     j["transition_types"] = {
@@ -300,6 +308,12 @@ void PrintReport(const AnalysisReport& r, const Inputs& in, const AnalyzeFlags& 
                 m.normalized_mean, m.normalized_median);
     std::printf("  dataset baseline (%lld transitions): mean %.3g, normalised mean %.3g\n",
                 static_cast<long long>(b.transitions), b.mean, b.normalized_mean);
+    std::printf("step length |s'_xy - s_xy|: mean %.4f, dataset %.4f (%.2fx)\n",
+                m.mean_step_length, b.mean_step_length,
+                m.mean_step_length / std::max(b.mean_step_length, 1e-12));
+    std::printf("wall penetration (s or s' > 0.02 inside a wall): %.2f%% of transitions, dataset "
+                "%.2f%%\n",
+                100 * m.wall_penetration, 100 * b.wall_penetration);
   } else {
     std::printf("model error: skipped\n");
   }

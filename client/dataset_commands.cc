@@ -15,7 +15,9 @@
 #include "common/d4rl_hdf5.h"
 #include "common/env_registry.h"
 #include "common/maze2d_dataset_generator.h"
+#include "common/simulator_correction.h"
 #include "common/status_macros.h"
+#include "common/synthetic_file.h"
 
 namespace rtdiff::cli {
 namespace {
@@ -139,6 +141,38 @@ absl::Status RunInspect(const std::string& path, bool json) {
   return absl::OkStatus();
 }
 
+struct ResimulateFlags {
+  std::string synthetic;
+  std::string env;  // default: the file's env_name
+  std::string out;
+};
+
+// The diagnostic "simulator-corrected" copy of a synthetic file (simulator_correction.h).
+absl::Status RunResimulate(const ResimulateFlags& f) {
+  RTDIFF_RETURN_IF_ERROR(CheckOutputPathWritable("--out", f.out));
+  std::string file_env;
+  RTDIFF_ASSIGN_OR_RETURN(TransitionBatch batch, ReadSyntheticFile(f.synthetic, &file_env));
+  const std::string env_name = f.env.empty() ? file_env : f.env;
+  if (env_name.empty()) {
+    return UsageError("--env", absl::StrCat(f.synthetic, " does not name its environment; say "
+                                            "which one, e.g. --env maze2d-umaze"));
+  }
+  absl::StatusOr<EnvSpec> spec = FindEnvSpec(env_name);
+  if (!spec.ok()) {
+    return UsageError("--env", std::string(spec.status().message()));
+  }
+  absl::Status corrected = CorrectWithSimulator(*spec, &batch);
+  if (!corrected.ok()) {
+    return absl::Status(corrected.code(), absl::StrCat(f.synthetic, ": ", corrected.message()));
+  }
+  RTDIFF_RETURN_IF_ERROR(WriteSyntheticFile(f.out, spec->name, batch));
+  std::printf("wrote %s: %lld transitions of %s with s' from MuJoCo and rewards from %s's reward "
+              "function (diagnostic, not the paper's method)\n",
+              f.out.c_str(), static_cast<long long>(batch.size()), f.synthetic.c_str(),
+              spec->name.c_str());
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 void RegisterDatasetCommands(CLI::App& app, int* exit_code) {
@@ -159,6 +193,18 @@ void RegisterDatasetCommands(CLI::App& app, int* exit_code) {
   generate->callback([gen_flags, steps, exit_code] {
     *exit_code = ReportAndExitCode(RunGenerate(*gen_flags, steps->count() > 0));
   });
+
+  auto resim = std::make_shared<ResimulateFlags>();
+  CLI::App* resimulate = dataset->add_subcommand(
+      "resimulate",
+      "Diagnostic: keep each synthetic transition's (s, a), take s' from MuJoCo and r from the "
+      "env's reward of s");
+  resimulate->add_option("--synthetic", resim->synthetic, "Synthetic HDF5 file (rtdiff synthesize)")
+      ->required();
+  resimulate->add_option("--env", resim->env, "Environment (default: the file's env_name)");
+  resimulate->add_option("--out", resim->out, "Output HDF5 file")->required();
+  resimulate->callback(
+      [resim, exit_code] { *exit_code = ReportAndExitCode(RunResimulate(*resim)); });
 
   auto inspect_path = std::make_shared<std::string>();
   auto inspect_json = std::make_shared<bool>(false);

@@ -24,7 +24,7 @@ void PrintSummary(const Checkpoint& ckpt) {
       std::count(ckpt.pool.terminal.begin(), ckpt.pool.terminal.end(), uint8_t{1});
 
   std::printf("%s: rtdiff checkpoint, schema %d, verified\n", ckpt.dir.c_str(),
-              kCheckpointSchemaVersion);
+              manifest["schema_version"].get<int>());
   std::printf("  env          %s\n", spec.env_name.empty() ? "(unknown)" : spec.env_name.c_str());
   std::printf("  direction    %s, horizon %lld\n", DirectionName(layout.direction).c_str(),
               static_cast<long long>(layout.horizon));
@@ -32,6 +32,8 @@ void PrintSummary(const Checkpoint& ckpt) {
               static_cast<long long>(layout.obs_dim), static_cast<long long>(layout.action_dim),
               static_cast<long long>(layout.sample_dim()),
               static_cast<long long>(layout.cond_dim()));
+  std::printf("  encoding     states %s, reward weight %g\n",
+              StateEncodingName(spec.encoding.states).c_str(), spec.encoding.reward_weight);
   std::printf(
       "  network      width %lld, depth %lld, time_dim %lld, fourier_dim %lld; %lld parameters\n",
       static_cast<long long>(spec.net.width), static_cast<long long>(spec.net.depth),

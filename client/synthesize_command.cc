@@ -31,6 +31,7 @@ struct SynthesizeFlags {
   bool no_noise_control = false;
   int64_t noises_per_state = 8;
   int64_t states_per_job = 32;
+  std::string rewards = "model";
   int threads = 0;
   std::string server;
   double deadline_s = 3600;
@@ -89,6 +90,9 @@ absl::Status RunSynthesize(const SynthesizeFlags& f) {
   options.noise_control = !f.no_noise_control;
   options.noises_per_state = f.noises_per_state;
   options.states_per_job = f.states_per_job;
+  absl::StatusOr<RewardSource> rewards = ParseRewardSource(f.rewards);
+  if (!rewards.ok()) return UsageError("--rewards", std::string(rewards.status().message()));
+  options.rewards = *rewards;
   if (f.steps < 0) return UsageError("--steps", absl::StrCat("must be >= 1, got ", f.steps));
   if (!(f.dis_m > 0)) return UsageError("--dis-m", absl::StrCat("must be > 0, got ", f.dis_m));
   if (f.noises_per_state < 1) {
@@ -152,6 +156,10 @@ void RegisterSynthesizeCommand(CLI::App& app, int* exit_code) {
       ->default_val(8);
   cmd->add_option("--states-per-job", f->states_per_job, "Initial states per job (K)")
       ->default_val(32);
+  cmd->add_option("--rewards", f->rewards,
+                  "Rewards of the synthetic transitions: model (generated, the paper's way) | env "
+                  "(the environment's reward of each transition's s, as the dataset labels it)")
+      ->default_val("model");
   cmd->add_option("--threads", f->threads,
                   "Compute threads (default: cores; remote mode uses the workers' setting)")
       ->default_val(0);

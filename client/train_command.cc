@@ -31,6 +31,8 @@ struct TrainFlags {
   std::string env;
   std::string direction = "reverse";
   int64_t horizon = 32;
+  std::string state_encoding = StateEncodingName(WindowEncoding{}.states);
+  double reward_weight = WindowEncoding{}.reward_weight;
   int64_t width = 1024;
   int64_t depth = 6;
   int64_t embed_dim = 0;
@@ -63,6 +65,9 @@ absl::Status ValidateFlags(const TrainFlags& f) {
     return UsageError("--ood-features",
                       absl::StrCat("must be contrastive or raw, got '", f.ood_features, "'"));
   }
+  if (!(f.reward_weight > 0 && f.reward_weight <= 1)) {
+    return UsageError("--reward-weight", absl::StrCat("must be in (0, 1], got ", f.reward_weight));
+  }
   if (f.sampling_steps < 1) {
     return UsageError("--sampling-steps", absl::StrCat("must be >= 1, got ", f.sampling_steps));
   }
@@ -91,6 +96,11 @@ int RunTrain(const TrainFlags& f) {
   absl::StatusOr<Direction> direction = ParseDirection(f.direction);
   if (!direction.ok()) {
     return ReportAndExitCode(UsageError("--direction", std::string(direction.status().message())));
+  }
+  absl::StatusOr<StateEncoding> state_encoding = ParseStateEncoding(f.state_encoding);
+  if (!state_encoding.ok()) {
+    return ReportAndExitCode(
+        UsageError("--state-encoding", std::string(state_encoding.status().message())));
   }
   if (*direction != Direction::kTransition && f.horizon < 1) {
     return ReportAndExitCode(UsageError("--horizon", absl::StrCat("must be >= 1, got ", f.horizon)));
@@ -121,6 +131,7 @@ int RunTrain(const TrainFlags& f) {
   options.env_name = f.env.empty() ? dataset->env_name : f.env;
   options.direction = *direction;
   options.horizon = horizon;
+  options.encoding = {*state_encoding, f.reward_weight};
   options.net.width = f.width;
   options.net.depth = f.depth;
   options.net.time_dim = f.embed_dim > 0 ? f.embed_dim
@@ -137,12 +148,12 @@ int RunTrain(const TrainFlags& f) {
     bar.Update(step, absl::StrFormat("loss %.4f", loss));
   };
 
-  std::printf("training %s on %s: %lld windows, %s, horizon %lld, width %lld, depth %lld, embed "
-              "%lld, %lld steps; %s\n",
+  std::printf("training %s on %s: %lld windows, %s, horizon %lld, %s states, reward weight %g, "
+              "width %lld, depth %lld, embed %lld, %lld steps; %s\n",
               DirectionName(*direction).c_str(), f.data.c_str(),
               static_cast<long long>(windows->size()),
               options.env_name.empty() ? "env unknown" : options.env_name.c_str(),
-              static_cast<long long>(horizon), static_cast<long long>(f.width),
+              static_cast<long long>(horizon), f.state_encoding.c_str(), f.reward_weight, static_cast<long long>(f.width),
               static_cast<long long>(f.depth), static_cast<long long>(options.net.time_dim),
               static_cast<long long>(f.steps), BlasDescription().c_str());
   std::fflush(stdout);
@@ -198,6 +209,13 @@ void RegisterTrainCommand(CLI::App& app, int* exit_code) {
   train->add_option("--direction", f->direction, "reverse | forward | transition")
       ->default_val("reverse");
   train->add_option("--horizon", f->horizon, "Window length L (L + 1 steps)")->default_val(32);
+  train->add_option("--state-encoding", f->state_encoding,
+                    "How window states reach the denoiser: increments (steps from the neighbour "
+                    "toward s0, default) | absolute")
+      ->default_val(f->state_encoding);
+  train->add_option("--reward-weight", f->reward_weight,
+                    "Std of the normalised reward channel, in (0, 1]")
+      ->default_val(f->reward_weight);
   train->add_option("--width", f->width, "Denoiser width W")->default_val(1024);
   train->add_option("--depth", f->depth, "Residual blocks")->default_val(6);
   train->add_option("--embed-dim", f->embed_dim,

@@ -129,6 +129,7 @@ SynthesisOptions FromWireOptions(const v1::SynthesisOptions& w) {
   if (w.has_noise_control()) o.noise_control = w.noise_control();
   if (w.has_noises_per_state()) o.noises_per_state = w.noises_per_state();
   if (w.has_states_per_job()) o.states_per_job = w.states_per_job();
+  if (w.has_rewards() && w.rewards() == v1::REWARD_SOURCE_ENV) o.rewards = RewardSource::kEnv;
   return o;
 }
 
@@ -140,6 +141,7 @@ v1::SynthesisOptions ToWireOptions(const SynthesisOptions& o) {
   w.set_noise_control(o.noise_control);
   w.set_noises_per_state(o.noises_per_state);
   w.set_states_per_job(o.states_per_job);
+  w.set_rewards(o.rewards == RewardSource::kEnv ? v1::REWARD_SOURCE_ENV : v1::REWARD_SOURCE_MODEL);
   return w;
 }
 

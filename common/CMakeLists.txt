@@ -9,16 +9,20 @@ rtdiff_cc_library(NAME rtdiff_data
   PUBLIC_DEPS rtdiff_base
   DEPS hdf5::hdf5_cpp hdf5::hdf5)
 
+# What an environment is, without its simulator: layouts, the registry, the known reward function.
+rtdiff_cc_library(NAME rtdiff_env_spec
+  SRCS maze_layout.cc env_registry.cc env_reward.cc
+  PUBLIC_DEPS rtdiff_base absl::str_format)
+
 rtdiff_cc_library(NAME rtdiff_env
-  SRCS maze_layout.cc maze2d_env.cc env_registry.cc waypoint_controller.cc
-       maze2d_dataset_generator.cc policy_evaluation.cc
-  PUBLIC_DEPS rtdiff_base absl::str_format
+  SRCS maze2d_env.cc waypoint_controller.cc maze2d_dataset_generator.cc policy_evaluation.cc
+  PUBLIC_DEPS rtdiff_env_spec
   DEPS mujoco::mujoco)
 
 # The diffusion engine (LibTorch CPU). Torch stays out of every header outside this list's
 # denoiser.h / edm.h / diffusion_model_internal.h.
 rtdiff_cc_library(NAME rtdiff_windows
-  SRCS trajectory_windows.cc normalizer.cc diffusion_config.cc
+  SRCS trajectory_windows.cc window_encoding.cc normalizer.cc diffusion_config.cc
   PUBLIC_DEPS rtdiff_base)
 
 rtdiff_cc_library(NAME rtdiff_diffusion
@@ -47,13 +51,13 @@ rtdiff_cc_library(NAME rtdiff_ood
 
 rtdiff_cc_library(NAME rtdiff_synthesis
   SRCS synthesizer.cc synthetic_file.cc
-  PUBLIC_DEPS rtdiff_checkpoint rtdiff_ood rtdiff_diffusion
+  PUBLIC_DEPS rtdiff_checkpoint rtdiff_ood rtdiff_diffusion rtdiff_env_spec
   DEPS rtdiff_data)
 
 # Judging synthetic data against its dataset (design §1.7): KS, correlations, model error against
 # the real simulator, transition types, trajectory lengths. Torch-free header.
 rtdiff_cc_library(NAME rtdiff_analysis
-  SRCS synthesis_analysis.cc
+  SRCS synthesis_analysis.cc simulator_correction.cc
   PUBLIC_DEPS rtdiff_synthesis rtdiff_env)
 
 # The illustrative 2-D danger-strip task and its gapped dataset (design §1.7); no MuJoCo.

@@ -225,6 +225,18 @@ nlohmann::ordered_json BuildManifest(const DiffusionModel& model, const TrainSum
   for (const auto& [name, entry] : files) {
     files_json[name] = {{"sha256", entry.sha256}, {"bytes", entry.bytes}};
   }
+  json normalizer = {{"obs_mean", ToDoubles(n.obs_mean)},
+                     {"obs_std", ToDoubles(n.obs_std)},
+                     {"action_mean", ToDoubles(n.action_mean)},
+                     {"action_std", ToDoubles(n.action_std)},
+                     {"reward_mean", static_cast<double>(n.reward_mean)},
+                     {"reward_std", static_cast<double>(n.reward_std)},
+                     {"terminal_mean", static_cast<double>(n.terminal_mean)},
+                     {"terminal_std", static_cast<double>(n.terminal_std)}};
+  if (spec.encoding.states == StateEncoding::kIncrements) {
+    normalizer["delta_mean"] = ToDoubles(n.delta_mean);
+    normalizer["delta_std"] = ToDoubles(n.delta_std);
+  }
   return {
       {"schema_version", kCheckpointSchemaVersion},
       {"format", kCheckpointFormat},
@@ -235,6 +247,9 @@ nlohmann::ordered_json BuildManifest(const DiffusionModel& model, const TrainSum
       {"action_dim", layout.action_dim},
       {"sample_dim", layout.sample_dim()},
       {"cond_dim", layout.cond_dim()},
+      {"encoding",
+       {{"states", StateEncodingName(spec.encoding.states)},
+        {"reward_weight", spec.encoding.reward_weight}}},
       {"network",
        {{"width", spec.net.width},
         {"depth", spec.net.depth},
@@ -252,15 +267,7 @@ nlohmann::ordered_json BuildManifest(const DiffusionModel& model, const TrainSum
         {"s_tmax", spec.edm.s_tmax},
         {"s_noise", spec.edm.s_noise},
         {"sampling_steps", spec.edm.sampling_steps}}},
-      {"normalizer",
-       {{"obs_mean", ToDoubles(n.obs_mean)},
-        {"obs_std", ToDoubles(n.obs_std)},
-        {"action_mean", ToDoubles(n.action_mean)},
-        {"action_std", ToDoubles(n.action_std)},
-        {"reward_mean", static_cast<double>(n.reward_mean)},
-        {"reward_std", static_cast<double>(n.reward_std)},
-        {"terminal_mean", static_cast<double>(n.terminal_mean)},
-        {"terminal_std", static_cast<double>(n.terminal_std)}}},
+      {"normalizer", normalizer},
       {"training",
        {{"steps_requested", s.steps_requested},
         {"steps_done", s.steps_done},
@@ -422,9 +429,9 @@ absl::StatusOr<Manifest> ParseManifest(const std::string& path, const std::strin
     return m.Error(absl::StrCat("format is '", format, "', expected '", kCheckpointFormat, "'"));
   }
   RTDIFF_ASSIGN_OR_RETURN(const int64_t version, m.Int("schema_version"));
-  if (version != kCheckpointSchemaVersion) {
+  if (version < kOldestCheckpointSchemaVersion || version > kCheckpointSchemaVersion) {
     return m.Error(absl::StrCat("schema_version ", version, " is not supported; this build reads ",
-                                kCheckpointSchemaVersion));
+                                kOldestCheckpointSchemaVersion, " to ", kCheckpointSchemaVersion));
   }
 
   Manifest out;
@@ -436,6 +443,21 @@ absl::StatusOr<Manifest> ParseManifest(const std::string& path, const std::strin
     return m.Error(absl::StrCat("field 'direction': ", parsed_direction.status().message()));
   }
   spec.layout.direction = *parsed_direction;
+  spec.encoding = kLegacyWindowEncoding;  // schema 1 did not record it
+  if (version == 1 && m.Get("encoding").ok()) {
+    // Reading such a manifest as schema 1 would decode increments as absolute states.
+    return m.Error("field 'encoding' is not part of schema_version 1 (a newer checkpoint whose "
+                   "schema_version was edited?)");
+  }
+  if (version >= 2) {
+    RTDIFF_ASSIGN_OR_RETURN(const std::string states, m.String("encoding.states"));
+    absl::StatusOr<StateEncoding> parsed_states = ParseStateEncoding(states);
+    if (!parsed_states.ok()) {
+      return m.Error(absl::StrCat("field 'encoding.states': ", parsed_states.status().message()));
+    }
+    spec.encoding.states = *parsed_states;
+    RTDIFF_ASSIGN_OR_RETURN(spec.encoding.reward_weight, m.Double("encoding.reward_weight"));
+  }
   int64_t sample_dim = 0, cond_dim = 0, pool_obs_dim = 0;
   for (auto [field, value] : {
            std::pair{"horizon", &spec.layout.horizon},
@@ -476,6 +498,10 @@ absl::StatusOr<Manifest> ParseManifest(const std::string& path, const std::strin
            std::pair{"normalizer.action_std", &n.action_std},
        }) {
     RTDIFF_ASSIGN_OR_RETURN(*value, m.FloatVector(field));
+  }
+  if (spec.encoding.states == StateEncoding::kIncrements) {
+    RTDIFF_ASSIGN_OR_RETURN(n.delta_mean, m.FloatVector("normalizer.delta_mean"));
+    RTDIFF_ASSIGN_OR_RETURN(n.delta_std, m.FloatVector("normalizer.delta_std"));
   }
   for (auto [field, value] : {
            std::pair{"normalizer.reward_mean", &n.reward_mean},
@@ -528,7 +554,8 @@ absl::StatusOr<Manifest> ParseManifest(const std::string& path, const std::strin
                                 layout.obs_dim));
   }
   if (out.pool_rows < 0) return m.Error("state_pool.rows is negative");
-  if (absl::StatusOr<Normalizer> normalizer = Normalizer::FromStats(n, layout); !normalizer.ok()) {
+  if (absl::StatusOr<Normalizer> normalizer = Normalizer::FromStats(n, layout, spec.encoding);
+      !normalizer.ok()) {
     return m.Error(std::string(normalizer.status().message()));
   }
   RTDIFF_ASSIGN_OR_RETURN(out.files, ParseFiles(m));

@@ -1,7 +1,7 @@
 // Checkpoint: a trained model on disk (design §3.1) — a directory holding
 //
-//   manifest.json   schema version, env name, dims, direction, horizon, network and EDM settings,
-//                   normaliser statistics, the training summary, the state pool's shape, and the
+//   manifest.json   schema version, env name, dims, direction, horizon, window encoding, network
+//                   and EDM settings, normaliser statistics, the training summary, the state pool's shape, and the
 //                   sha256 and size of every other file (the `files` map)
 //   weights.pt      the denoiser's EMA weights (DiffusionModel::SaveWeights)
 //   state_pool.bin  the dataset states that seed synthesis: float32 little-endian [rows, obs_dim]
@@ -35,7 +35,11 @@
 
 namespace rtdiff {
 
-inline constexpr int kCheckpointSchemaVersion = 1;
+// Schema 2 records the window encoding ("encoding": states, reward_weight) and, for increments,
+// the increment statistics (normalizer.delta_mean / delta_std). Schema-1 checkpoints still load,
+// as `absolute` with reward weight 1 (kLegacyWindowEncoding), which is what they were.
+inline constexpr int kCheckpointSchemaVersion = 2;
+inline constexpr int kOldestCheckpointSchemaVersion = 1;
 inline constexpr char kCheckpointFormat[] = "rtdiff-checkpoint";
 inline constexpr char kManifestFile[] = "manifest.json";
 inline constexpr char kWeightsFile[] = "weights.pt";

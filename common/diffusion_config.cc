@@ -80,6 +80,7 @@ absl::Status ValidateModelSpec(const ModelSpec& spec) {
   if (spec.edm.sigma_min >= spec.edm.sigma_max) {
     return absl::InvalidArgumentError("sigma_min must be < sigma_max");
   }
+  if (auto s = ValidateWindowEncoding(spec.encoding); !s.ok()) return s;
   if (spec.edm.s_churn < 0) return absl::InvalidArgumentError("s_churn must be >= 0");
   return absl::OkStatus();
 }

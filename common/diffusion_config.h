@@ -8,6 +8,7 @@
 
 #include "absl/status/status.h"
 #include "common/trajectory_windows.h"
+#include "common/window_encoding.h"
 
 namespace rtdiff {
 
@@ -48,6 +49,7 @@ struct EdmConfig {
 struct ModelSpec {
   std::string env_name;  // may be empty when the dataset did not say
   WindowLayout layout;
+  WindowEncoding encoding;  // increments, reward weight 1 (window_encoding.h)
   DenoiserConfig net;
   EdmConfig edm;
 };

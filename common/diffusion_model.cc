@@ -30,7 +30,7 @@ const Denoiser& DiffusionModelAccess::Net(const DiffusionModel& model) {
 absl::StatusOr<std::unique_ptr<DiffusionModel>> DiffusionModel::Create(
     const ModelSpec& spec, const NormalizerStats& stats, uint64_t init_seed) {
   RTDIFF_RETURN_IF_ERROR(ValidateModelSpec(spec));
-  RTDIFF_ASSIGN_OR_RETURN(Normalizer normalizer, Normalizer::FromStats(stats, spec.layout));
+  RTDIFF_ASSIGN_OR_RETURN(Normalizer normalizer, Normalizer::FromStats(stats, spec.layout, spec.encoding));
   try {
     Denoiser net(spec.layout.sample_dim(), spec.layout.cond_dim(), spec.net, init_seed);
     return std::unique_ptr<DiffusionModel>(
@@ -107,10 +107,9 @@ absl::StatusOr<FloatMatrix> DiffusionModel::Sample(const FloatMatrix& conditions
     RTDIFF_ASSIGN_OR_RETURN(torch::Tensor x, HeunSample(*impl_->net, impl_->spec.edm, in));
     FloatMatrix out(rows, dim);
     std::memcpy(out.data.data(), x.contiguous().data_ptr<float>(), sizeof(float) * out.data.size());
-    impl_->normalizer.DenormalizeSamples(out.data.data(), rows);
-    for (int64_t r = 0; r < rows && cdim > 0; ++r) {
-      std::memcpy(out.row(r), conditions.row(r), sizeof(float) * cdim);  // exact s0
-    }
+    // Column 0's state comes out as the given condition bit for bit (the in-painted s0).
+    impl_->normalizer.DecodeSamples(out.data.data(), rows,
+                                    cdim > 0 ? conditions.data.data() : nullptr);
     return out;
   } catch (const c10::Error& e) {
     return absl::InternalError(absl::StrCat("LibTorch failed while sampling: ",

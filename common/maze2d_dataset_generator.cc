@@ -69,7 +69,10 @@ absl::StatusOr<Dataset> GenerateMaze2dDataset(const EnvSpec& spec,
       d.qpos.at(t, i) = static_cast<float>(s[i]);
       d.qvel.at(t, i) = static_cast<float>(s[2 + i]);
     }
-    d.rewards[t] = static_cast<float>(env->RewardAt(s[0], s[1], evaluation_goal));
+    // From the observation as stored (float32), as relabel_maze2d_rewards.py reads it, so the
+    // reward of a row is a function of that row alone (EnvReward gives the same).
+    d.rewards[t] = static_cast<float>(
+        env->RewardAt(d.observations.at(t, 0), d.observations.at(t, 1), evaluation_goal));
     d.timeouts[t] = done ? 1 : 0;
 
     s = env->Step(action).obs;

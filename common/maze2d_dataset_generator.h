@@ -5,8 +5,8 @@
 // marked in `timeouts` and a new goal is drawn. Optional N(0, action_noise²) noise is added before
 // the clip. Rewards are then relabelled, as D4RL's relabel_maze2d_rewards.py does, for the
 // EVALUATION goal (the layout's G cell, the env's default target), not for each row's own goal:
-// sparse 1 if ‖obs_xy − G‖ ≤ 0.5, dense exp(−dist), so rewards[t] scores observations[t] for the
-// task the agent is evaluated on. Keys: observations, actions, rewards, terminals (all 0),
+// sparse 1 if ‖obs_xy − G‖ ≤ 0.5, dense exp(−dist), so rewards[t] scores observations[t] (as
+// stored, float32) for the task the agent is evaluated on — exactly EnvReward (env_reward.h). Keys: observations, actions, rewards, terminals (all 0),
 // timeouts, infos/goal (the row's controller goal), infos/qpos, infos/qvel.
 //
 // One deliberate difference from D4RL's script: after a done row D4RL keeps the stale observation

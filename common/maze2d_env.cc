@@ -8,13 +8,13 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "common/env_reward.h"
 
 namespace rtdiff {
 namespace {
 
 constexpr double kMaxAbsVelocity = 5.0;
 constexpr double kMaxAbsAction = 1.0;
-constexpr double kSparseRadius = 0.5;
 constexpr char kVfsFileName[] = "point_maze.xml";
 
 }  // namespace
@@ -155,9 +155,7 @@ Observation Maze2dEnv::GetObservation() const {
 void Maze2dEnv::SetTarget(double x, double y) { target_ = {x, y}; }
 
 double Maze2dEnv::RewardAt(double x, double y, const std::array<double, 2>& target) const {
-  const double dist = std::hypot(x - target[0], y - target[1]);
-  if (spec_.reward_type == RewardType::kDense) return std::exp(-dist);
-  return dist <= kSparseRadius ? 1.0 : 0.0;
+  return Maze2dReward(spec_.reward_type, x, y, target);
 }
 
 }  // namespace rtdiff

@@ -102,6 +102,25 @@ double MazeLayout::DepthInsideWall(double x, double y) const {
   return std::min(kWallHalfSize - std::abs(x - cx), kWallHalfSize - std::abs(y - cy));
 }
 
+double MazeLayout::DistanceToWall(double x, double y) const {
+  const GridCell at = CellAtPosition(x, y);
+  if (IsWall(at)) return 0.0;
+  // Cells are 1 × 1, so the nearest wall within reach of the ball is a neighbour; beyond them the
+  // distance is at least 1.
+  double nearest = 1.0;
+  for (int dr = -1; dr <= 1; ++dr) {
+    for (int dc = -1; dc <= 1; ++dc) {
+      if (!IsWall(at.row + dr, at.col + dc)) continue;
+      const double cx = at.row + dr + 1.0 - kBodyOffset;
+      const double cy = at.col + dc + 1.0 - kBodyOffset;
+      const double gx = std::max(std::abs(x - cx) - kWallHalfSize, 0.0);
+      const double gy = std::max(std::abs(y - cy) - kWallHalfSize, 0.0);
+      nearest = std::min(nearest, std::hypot(gx, gy));
+    }
+  }
+  return nearest;
+}
+
 std::string MazeLayout::ToString() const {
   std::string out;
   for (int r = 0; r < rows_; ++r) {

@@ -65,6 +65,9 @@ class MazeLayout {
   // Distance from observation position (x, y) into the wall box that contains it (0 when the
   // position is in free space): how far it has penetrated from the nearest box face.
   double DepthInsideWall(double x, double y) const;
+  // Euclidean distance from observation position (x, y) to the nearest wall box (0 inside one).
+  // The ball (radius 0.1) touches a wall when this is < 0.1.
+  double DistanceToWall(double x, double y) const;
 
   // The layout string in D4RL form (rows joined by '\').
   std::string ToString() const;

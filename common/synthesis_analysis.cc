@@ -155,10 +155,16 @@ ModelErrorStats ModelError(const TransitionSet& set, Maze2dEnv& env,
                            const std::vector<double>& scale) {
   const int64_t ds = set.obs_dim();
   std::vector<double> raw(static_cast<size_t>(set.size())), normalized(raw.size());
+  constexpr double kPenetratingDistance = 0.08;  // ball radius 0.1, minus 0.02
+  double step_sum = 0;
+  int64_t penetrating = 0;
   for (int64_t i = 0; i < set.size(); ++i) {
     const float* s = set.Obs(i);
     const float* a = set.Action(i);
     const float* next = set.Next(i);
+    step_sum += std::hypot(static_cast<double>(next[0]) - s[0], static_cast<double>(next[1]) - s[1]);
+    penetrating += env.layout().DistanceToWall(s[0], s[1]) < kPenetratingDistance ||
+                   env.layout().DistanceToWall(next[0], next[1]) < kPenetratingDistance;
     env.SetState({s[0], s[1], s[2], s[3]});
     const StepResult step = env.Step({a[0], a[1]});
     double e = 0, e_norm = 0;
@@ -172,6 +178,9 @@ ModelErrorStats ModelError(const TransitionSet& set, Maze2dEnv& env,
   }
   ModelErrorStats stats;
   stats.transitions = set.size();
+  stats.mean_step_length = set.size() > 0 ? step_sum / static_cast<double>(set.size()) : 0.0;
+  stats.wall_penetration =
+      set.size() > 0 ? static_cast<double>(penetrating) / static_cast<double>(set.size()) : 0.0;
   stats.mean = Mean(raw);
   stats.median = Median(std::move(raw));
   stats.normalized_mean = Mean(normalized);

@@ -24,6 +24,14 @@
 //                     of the data's spread, comparable across dimensions and environments. The same
 //                     statistics for the dataset's own transitions are the baseline (≈ 0 for
 //                     rtdiff-generated Maze2D data, whose consecutive rows are true MuJoCo steps).
+//   step length       mean over transitions of ‖s'_xy − s_xy‖, the distance the ball moves in one
+//                     step (Maze2D's position dims 0 and 1), beside the same for the dataset's own
+//                     transitions: a model whose steps are too long has not learnt the dynamics
+//                     even where each state looks plausible.
+//   wall penetration  the share of transitions whose s or s' puts the ball (radius 0.1) more than
+//                     0.02 into a wall box (centre closer than 0.08 to it): states the simulator
+//                     never produces (its soft contacts penetrate at most ~0.016), whose
+//                     transitions carry most of the mean model error.
 //   transition types  with the OOD detector's d(s) (design §1.5) and "in" = d ≤ in_threshold
 //                     (1.0): the fractions of transitions In2In / In2Out / Out2In / Out2Out, obs
 //                     being "from" and next_obs "to". states_beyond_dis_m is the share of trajectory
@@ -88,6 +96,8 @@ struct ModelErrorStats {
   double median = 0;
   double normalized_mean = 0;
   double normalized_median = 0;
+  double mean_step_length = 0;  // mean ‖s'_xy − s_xy‖ (see the top of this file)
+  double wall_penetration = 0;  // share of transitions with s or s' inside a wall (see above)
 };
 
 // Transition types by OOD distance (see the top of this file). The four fractions sum to 1.

@@ -51,6 +51,17 @@ TransitionBatch EmptyBatch(int64_t ds, int64_t da) {
 
 }  // namespace
 
+absl::StatusOr<RewardSource> ParseRewardSource(const std::string& name) {
+  if (name == "model") return RewardSource::kModel;
+  if (name == "env") return RewardSource::kEnv;
+  return absl::InvalidArgumentError(
+      absl::StrCat("unknown reward source '", name, "'; valid: model, env"));
+}
+
+std::string RewardSourceName(RewardSource source) {
+  return source == RewardSource::kModel ? "model" : "env";
+}
+
 absl::Status ValidateSynthesisOptions(const SynthesisOptions& o) {
   if (o.sampling_steps < 0) {
     return absl::InvalidArgumentError(
@@ -143,8 +154,18 @@ absl::StatusOr<std::unique_ptr<Synthesizer>> Synthesizer::Create(
                        layout.obs_dim));
     }
   }
-  return std::unique_ptr<Synthesizer>(
-      new Synthesizer(std::move(model), std::move(detector), std::move(pool), options));
+  std::optional<EnvReward> env_reward;
+  if (options.rewards == RewardSource::kEnv) {
+    absl::StatusOr<EnvReward> reward = EnvReward::ForEnv(model->spec().env_name);
+    if (!reward.ok()) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("rewards = env: ", reward.status().message()));
+    }
+    env_reward = *std::move(reward);
+  }
+  return std::unique_ptr<Synthesizer>(new Synthesizer(std::move(model), std::move(detector),
+                                                      std::move(pool), options,
+                                                      std::move(env_reward)));
 }
 
 uint64_t Synthesizer::JobSeed(uint64_t request_seed, int64_t job_index) {
@@ -236,6 +257,7 @@ absl::StatusOr<TransitionBatch> Synthesizer::RunJobFromStates(
       }
     }
     batch.trajectories = std::move(records);
+    LabelEnvRewards(batch);
     return batch;
   }
 
@@ -280,7 +302,15 @@ absl::StatusOr<TransitionBatch> Synthesizer::RunJobFromStates(
     }
   }
   batch.trajectories = std::move(records);
+  LabelEnvRewards(batch);
   return batch;
+}
+
+void Synthesizer::LabelEnvRewards(TransitionBatch& batch) const {
+  if (!env_reward_.has_value()) return;
+  for (int64_t r = 0; r < batch.size(); ++r) {
+    batch.rewards[r] = static_cast<float>((*env_reward_)(batch.observations.row(r)));
+  }
 }
 
 absl::StatusOr<TransitionBatch> Synthesizer::Synthesize(

@@ -10,7 +10,8 @@
 //   forward     (s_i, a_i, r_i, s_{i+1}) for i = 0..l−1, cut at the first s_{l+1} past dis_M;
 //   transition  the sampled (s, a, r, s', terminal) row, dropped when s or s' is past dis_M.
 // The last transition of every trajectory carries `timeouts = 1` (unless terminal), so
-// SplitEpisodes() recovers trajectories.
+// SplitEpisodes() recovers trajectories. Rewards are the model's (the paper's way) or, with
+// RewardSource::kEnv, the environment's known reward of each transition's s (env_reward.h).
 //
 // A job's output depends only on (model, pool, detector, job seed, options) on a given thread
 // configuration. Synthesize(N) runs jobs 0, 1, 2, … in order and cuts the last one so exactly N
@@ -24,6 +25,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -31,12 +33,22 @@
 #include "common/checkpoint.h"
 #include "common/dataset.h"
 #include "common/diffusion_model.h"
+#include "common/env_reward.h"
 #include "common/ood_detector.h"
 
 namespace rtdiff {
 
 // The checkpoint file holding the OOD detector (OodDetector::Serialize()).
 inline constexpr char kOodDetectorFile[] = "ood_detector.bin";
+
+// Where a synthetic transition's reward comes from.
+enum class RewardSource {
+  kModel,  // the reward channel the model generated (the paper's way)
+  kEnv,    // the environment's reward function for s, as the dataset's rows are labelled
+};
+// "model", "env"; anything else is INVALID_ARGUMENT listing those.
+[[nodiscard]] absl::StatusOr<RewardSource> ParseRewardSource(const std::string& name);
+std::string RewardSourceName(RewardSource source);
 
 struct SynthesisOptions {
   int64_t sampling_steps = 0;     // Heun steps; 0 = the checkpoint's default (128)
@@ -45,6 +57,7 @@ struct SynthesisOptions {
   bool noise_control = true;      // spread the n noises of each s0 apart (initial and churn)
   int64_t noises_per_state = 8;   // n
   int64_t states_per_job = 32;    // K: a job samples K·n windows in one batch
+  RewardSource rewards = RewardSource::kModel;
 };
 
 // INVALID_ARGUMENT naming the field when an option is out of range.
@@ -80,7 +93,8 @@ struct TransitionBatch {
 class Synthesizer {
  public:
   // `detector` may be null only when options.ood_truncation is false. The pool must be non-empty
-  // for conditional models. FAILED_PRECONDITION when dims of the parts disagree.
+  // for conditional models. FAILED_PRECONDITION when dims of the parts disagree, or when
+  // options.rewards is kEnv and the model's environment has no known reward function.
   [[nodiscard]] static absl::StatusOr<std::unique_ptr<Synthesizer>> Create(
       std::shared_ptr<const DiffusionModel> model, std::shared_ptr<const OodDetector> detector,
       std::shared_ptr<const StatePool> pool, const SynthesisOptions& options);
@@ -111,14 +125,18 @@ class Synthesizer {
  private:
   Synthesizer(std::shared_ptr<const DiffusionModel> model,
               std::shared_ptr<const OodDetector> detector, std::shared_ptr<const StatePool> pool,
-              const SynthesisOptions& options)
+              const SynthesisOptions& options, std::optional<EnvReward> env_reward)
       : model_(std::move(model)), detector_(std::move(detector)), pool_(std::move(pool)),
-        options_(options) {}
+        options_(options), env_reward_(std::move(env_reward)) {}
+
+  // With options_.rewards == kEnv, replaces every reward by the environment's reward of its s.
+  void LabelEnvRewards(TransitionBatch& batch) const;
 
   std::shared_ptr<const DiffusionModel> model_;
   std::shared_ptr<const OodDetector> detector_;
   std::shared_ptr<const StatePool> pool_;
   SynthesisOptions options_;
+  std::optional<EnvReward> env_reward_;  // set when options_.rewards is kEnv
 };
 
 // A synthesizer over a loaded checkpoint: its model, its state pool and, when the checkpoint has

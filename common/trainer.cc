@@ -70,9 +70,11 @@ absl::StatusOr<TrainedModel> TrainDiffusionModel(const Dataset& dataset,
   ModelSpec spec;
   spec.env_name = options.env_name;
   spec.layout = windows.layout();
+  spec.encoding = options.encoding;
   spec.net = options.net;
   spec.edm = options.edm;
-  const Normalizer normalizer = Normalizer::Fit(dataset, spec.layout);
+  RTDIFF_ASSIGN_OR_RETURN(const Normalizer normalizer,
+                          Normalizer::Fit(dataset, windows, options.encoding));
   RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<DiffusionModel> model,
                           DiffusionModel::Create(spec, normalizer.stats(), options.seed));
   RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<DiffusionModel> ema,
@@ -112,7 +114,7 @@ absl::StatusOr<TrainedModel> TrainDiffusionModel(const Dataset& dataset,
         windows.Fill(static_cast<int64_t>(batch_rng.UniformInt(windows.size())), xb.row(b),
                      cb.data.data() + b * cb.cols);
       }
-      normalizer.NormalizeSamples(xb.data.data(), batch);
+      normalizer.EncodeSamples(xb.data.data(), batch);
       if (cdim > 0) normalizer.NormalizeConds(cb.data.data(), batch);
       const torch::Tensor x0 = torch::from_blob(xb.data.data(), {batch, dim}, torch::kFloat32);
       const torch::Tensor cond =

@@ -26,6 +26,7 @@ struct TrainOptions {
   std::string env_name;                 // recorded in the model spec
   Direction direction = Direction::kReverse;
   int64_t horizon = 32;                 // L; ignored (0) for the transition direction
+  WindowEncoding encoding;              // increments, reward weight 1 (window_encoding.h)
   DenoiserConfig net;                   // W = 1024, depth 6
   EdmConfig edm;
   int64_t steps = 100000;               // optimiser steps, >= 1

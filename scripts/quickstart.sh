@@ -46,7 +46,7 @@ echo "== 1. Generate a maze2d-umaze dataset with D4RL's procedure (100k steps, n
 "$BIN/rtdiff" dataset generate --env maze2d-umaze --steps 100000 --seed 0 --action-noise 0.5 \
   --out "$DATA"
 
-echo "== 2. Train a small reverse model (horizon 32, width 256, depth 3, $TRAIN_STEPS steps)"
+echo "== 2. Train a small reverse model (horizon 32, state increments, width 256, depth 3, $TRAIN_STEPS steps)"
 "$BIN/rtdiff" train --data "$DATA" --out "$MODEL" --overwrite --direction reverse --horizon 32 \
   --width 256 --depth 3 --steps "$TRAIN_STEPS" --seed 0 | tail -n 3
 
@@ -89,7 +89,10 @@ print(f"transitions      {analysis['synthetic_transitions']} in {analysis['traje
       f"({int(float(jobs.group(1))) if jobs else '?'} jobs on 2 workers)")
 print(f"mean kept length {analysis['mean_length']:.2f} of 32 (the OOD detector cuts where a trajectory leaves the data)")
 print(f"In2Out           {t['in2out']:.4f}   (In2In {t['in2in']:.3f}, Out2In {t['out2in']:.3f}, Out2Out {t['out2out']:.3f})")
-print(f"model error      {analysis['model_error_mean']:.4f} (MuJoCo one-step, mean ||T(s,a) - s'||^2)")
+print(f"model error      {analysis['model_error_mean']:.4f} mean, {analysis['model_error_median']:.4f} median "
+      "(MuJoCo one-step ||T(s,a) - s'||^2; a real step's is ~1e-13)")
+print(f"step length      {analysis['step_length_ratio']:.2f}x the dataset's ({analysis['mean_step_length']:.4f} vs "
+      f"{analysis['real_mean_step_length']:.4f} per step)")
 print(f"throughput       {rate.group(1) if rate else '?'} transitions/s through coordinator + 2 workers")
 print(f"files            {sys.argv[1].rsplit('/', 1)[0]}/aug.hdf5, trajectories.png")
 PY

@@ -65,6 +65,13 @@ absl::StatusOr<RequestSpec> MakeRequestSpec(const v1::SynthesizeRequest& request
         "model ", model.qualified_name(),
         " has no OOD detector: set options.ood_truncation = false (or retrain with one)"));
   }
+  if (options.rewards == RewardSource::kEnv) {
+    if (absl::StatusOr<EnvReward> reward = EnvReward::ForEnv(info.env_name()); !reward.ok()) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "options.rewards = REWARD_SOURCE_ENV: model ", model.qualified_name(), ": ",
+          reward.status().message()));
+    }
+  }
   RequestSpec spec;
   if (request.has_initial_states()) {
     if (absl::Status status = CheckInitialStates(request.initial_states(), info.obs_dim());

@@ -64,8 +64,9 @@ bool ProcessAlive(int64_t pid) {
 }
 
 std::string OptionsKey(const SynthesisOptions& o) {
-  return absl::StrFormat("%d|%d|%a|%d|%d|%d", o.sampling_steps, o.ood_truncation, o.dis_m,
-                         o.noise_control, o.noises_per_state, o.states_per_job);
+  return absl::StrFormat("%d|%d|%a|%d|%d|%d|%d", o.sampling_steps, o.ood_truncation, o.dis_m,
+                         o.noise_control, o.noises_per_state, o.states_per_job,
+                         static_cast<int>(o.rewards));
 }
 
 absl::Status WithPrefix(const absl::Status& status, const std::string& prefix) {

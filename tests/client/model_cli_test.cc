@@ -40,6 +40,8 @@ class ModelCliTest : public ::testing::Test {
     stats.obs_std = {0.7f, 0.9f, 1.3f, 1.1f};
     stats.action_mean = {0.0f, 0.0f};
     stats.action_std = {0.6f, 0.6f};
+    stats.delta_mean = {0.0f, 0.0f, 0.0f, 0.0f};
+    stats.delta_std = {0.03f, 0.03f, 0.2f, 0.2f};
     stats.reward_std = 0.4f;
     absl::StatusOr<std::unique_ptr<DiffusionModel>> model = DiffusionModel::Create(spec, stats, 1);
     ASSERT_TRUE(model.ok()) << model.status();
@@ -62,7 +64,8 @@ TEST_F(ModelCliTest, InspectJsonPrintsTheManifestOnTheLastLine) {
   const RunResult run = RunRtdiff("model inspect --json " + dir_);
   ASSERT_EQ(run.exit_code, 0) << run.output;
   const nlohmann::json manifest = nlohmann::json::parse(LastLine(run.output));
-  EXPECT_EQ(manifest["schema_version"], 1);
+  EXPECT_EQ(manifest["schema_version"], 2);
+  EXPECT_EQ(manifest["encoding"]["states"], "increments");
   EXPECT_EQ(manifest["direction"], "reverse");
   EXPECT_EQ(manifest["state_pool"]["rows"], 6);
   EXPECT_EQ(manifest["files"].size(), 3u);

@@ -118,6 +118,8 @@ class CheckpointTest : public ::testing::Test {
     s.reward_std = 0.45f;
     s.terminal_mean = 0.05f;
     s.terminal_std = 0.2179f;
+    s.delta_mean = {0.001f, -0.002f, 0.0f, 0.01f};
+    s.delta_std = {0.03f, 0.031f, 0.2f, 0.21f};
     return s;
   }
 
@@ -202,7 +204,9 @@ TEST_F(CheckpointTest, LoadedModelSamplesBitIdenticallyAndRestoresEverything) {
 TEST_F(CheckpointTest, ManifestRecordsSchemaDimsSettingsAndEveryFileDigest) {
   ASSERT_TRUE(Save().ok());
   const json m = ReadJson(File("manifest.json"));
-  EXPECT_EQ(m["schema_version"], 1);
+  EXPECT_EQ(m["schema_version"], 2);
+  EXPECT_EQ(m["encoding"], json({{"states", "increments"}, {"reward_weight", 1.0}}));
+  EXPECT_EQ(m["normalizer"]["delta_std"].size(), 4u);
   EXPECT_EQ(m["format"], "rtdiff-checkpoint");
   EXPECT_EQ(m["env_name"], "maze2d-umaze");
   EXPECT_EQ(m["direction"], "reverse");
@@ -251,6 +255,35 @@ void EditManifest(const fs::path& dir, const std::function<void(json&)>& edit) {
   WriteJson(dir / "manifest.json", m);
 }
 
+TEST_F(CheckpointTest, SchemaOneCheckpointLoadsAsAbsoluteStatesAndSamplesAsBefore) {
+  // A checkpoint as schema 1 wrote it: absolute states, reward weight 1, no encoding recorded.
+  ModelSpec spec = model_->spec();
+  spec.encoding = kLegacyWindowEncoding;
+  NormalizerStats stats = Stats();
+  stats.delta_mean.clear();
+  stats.delta_std.clear();
+  absl::StatusOr<std::unique_ptr<DiffusionModel>> legacy =
+      DiffusionModel::Create(spec, stats, /*init_seed=*/11);
+  ASSERT_TRUE(legacy.ok()) << legacy.status();
+  ASSERT_TRUE(SaveCheckpoint(dir_, **legacy, summary_, pool_, /*overwrite=*/false).ok());
+  EditManifest(dir_, [](json& m) {
+    m["schema_version"] = 1;
+    m.erase("encoding");
+  });
+
+  absl::StatusOr<Checkpoint> ckpt = LoadCheckpoint(dir_);
+  ASSERT_TRUE(ckpt.ok()) << ckpt.status();
+  EXPECT_EQ(ckpt->model->spec().encoding.states, StateEncoding::kAbsolute);
+  EXPECT_EQ(ckpt->model->spec().encoding.reward_weight, 1.0);
+  DiffusionModel::SampleOptions options;
+  options.steps = 4;
+  options.seed = 7;
+  absl::StatusOr<FloatMatrix> before = (*legacy)->Sample(Conditions(), options);
+  absl::StatusOr<FloatMatrix> after = ckpt->model->Sample(Conditions(), options);
+  ASSERT_TRUE(before.ok() && after.ok());
+  EXPECT_EQ(before->data, after->data);
+}
+
 TEST_F(CheckpointTest, RefusesEveryCorruptionWithAOneLineErrorNamingTheFile) {
   const std::vector<CorruptionCase> cases = {
       {"truncated weights",
@@ -276,7 +309,28 @@ TEST_F(CheckpointTest, RefusesEveryCorruptionWithAOneLineErrorNamingTheFile) {
        {"manifest.json: not valid JSON"}},
       {"unknown schema version",
        [](const fs::path& d) { EditManifest(d, [](json& m) { m["schema_version"] = 7; }); },
-       {"manifest.json: schema_version 7 is not supported; this build reads 1"}},
+       {"manifest.json: schema_version 7 is not supported; this build reads 1 to 2"}},
+      {"unknown state encoding",
+       [](const fs::path& d) {
+         EditManifest(d, [](json& m) { m["encoding"]["states"] = "relative"; });
+       },
+       {"manifest.json: field 'encoding.states': unknown state encoding 'relative'"}},
+      {"no encoding in a schema-2 manifest",
+       [](const fs::path& d) { EditManifest(d, [](json& m) { m.erase("encoding"); }); },
+       {"manifest.json: field 'encoding.states' is missing"}},
+      {"reward weight out of range",
+       [](const fs::path& d) {
+         EditManifest(d, [](json& m) { m["encoding"]["reward_weight"] = 0.0; });
+       },
+       {"manifest.json: reward_weight must be in (0, 1], got 0"}},
+      {"increments without their statistics",
+       [](const fs::path& d) {
+         EditManifest(d, [](json& m) { m["normalizer"].erase("delta_std"); });
+       },
+       {"manifest.json: field 'normalizer.delta_std' is missing"}},
+      {"increment checkpoint relabelled schema 1 (read as absolute: the other kind)",
+       [](const fs::path& d) { EditManifest(d, [](json& m) { m["schema_version"] = 1; }); },
+       {"manifest.json: field 'encoding' is not part of schema_version 1"}},
       {"not an rtdiff manifest",
        [](const fs::path& d) { EditManifest(d, [](json& m) { m["format"] = "safetensors"; }); },
        {"manifest.json: format is 'safetensors'"}},

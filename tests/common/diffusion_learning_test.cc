@@ -211,6 +211,86 @@ TEST_F(LinearSystemTest, SameSeedSameSamplesDifferentSeedDifferentSamples) {
   EXPECT_NE(a.data, c.data);
 }
 
+// A point mass whose steps are small against its spread, as in Maze2D: x' = x + 0.05·v',
+// v' = 0.9·v + 0.3·a, positions over ±2. The same reverse model at the same small budget, trained
+// on absolute states and on increments; the one-step residual of the generated transitions
+// (in units of one real step's length) must be lower with increments.
+double SlowSystemResidual(StateEncoding encoding) {
+  at::set_num_threads(1);
+  Rng rng(9);
+  const int episodes = 300, length = 30;
+  Dataset d;
+  d.observations = FloatMatrix(episodes * length, 2);
+  d.actions = FloatMatrix(episodes * length, 1);
+  d.rewards.assign(episodes * length, 0);
+  d.terminals.assign(episodes * length, 0);
+  d.timeouts.assign(episodes * length, 0);
+  double step_sum = 0;
+  for (int e = 0; e < episodes; ++e) {
+    double x = 2 * rng.Uniform(-1, 1), v = 0.3 * rng.Normal();
+    for (int t = 0; t < length; ++t) {
+      const int row = e * length + t;
+      const double a = rng.Uniform(-1, 1);
+      d.observations.at(row, 0) = static_cast<float>(x);
+      d.observations.at(row, 1) = static_cast<float>(v);
+      d.actions.at(row, 0) = static_cast<float>(a);
+      v = 0.9 * v + 0.3 * a;
+      step_sum += std::abs(0.05 * v);
+      x += 0.05 * v;
+    }
+    d.timeouts[e * length + length - 1] = 1;
+  }
+  const double real_step = step_sum / (episodes * length);
+  TrainOptions options;
+  options.direction = Direction::kReverse;
+  options.horizon = 8;
+  options.encoding = {encoding, 1.0};
+  options.net.width = 128;
+  options.net.depth = 2;
+  options.net.time_dim = 128;
+  options.steps = 1500;
+  options.batch = 256;
+  options.lr = 1e-3;
+  options.seed = 4;
+  auto trained = TrainDiffusionModel(d, options);
+  EXPECT_TRUE(trained.ok()) << trained.status();
+  if (!trained.ok()) return 0;
+  FloatMatrix conditions(256, 2);
+  for (int i = 0; i < 256; ++i) {
+    conditions.at(i, 0) = d.observations.at(i * 29 + 8, 0);
+    conditions.at(i, 1) = d.observations.at(i * 29 + 8, 1);
+  }
+  DiffusionModel::SampleOptions sample;
+  sample.seed = 5;
+  sample.steps = 32;
+  auto x = trained->model->Sample(conditions, sample);
+  EXPECT_TRUE(x.ok()) << x.status();
+  if (!x.ok()) return 0;
+  const int width = 4;  // (x, v, a, r) per column
+  double residual = 0;
+  int count = 0;
+  for (int r = 0; r < x->rows; ++r) {
+    const float* row = x->row(r);
+    for (int i = 1; i <= 8; ++i) {
+      const float* prev = row + i * width;        // s_{-i}, a_{-i}
+      const float* next = row + (i - 1) * width;  // s_{-i+1}
+      const double v_next = 0.9 * prev[1] + 0.3 * prev[2];
+      residual += std::abs(prev[0] + 0.05 * v_next - next[0]);  // position error
+      ++count;
+    }
+  }
+  return residual / count / real_step;
+}
+
+TEST(WindowEncodingLearningTest, IncrementWindowsReachALowerOneStepResidualThanAbsoluteStates) {
+  const double absolute = SlowSystemResidual(StateEncoding::kAbsolute);
+  const double increments = SlowSystemResidual(StateEncoding::kIncrements);
+  std::printf("slow point mass, position residual in real steps: absolute %.3f, increments %.3f\n",
+              absolute, increments);
+  EXPECT_GT(increments, 0);
+  EXPECT_LT(increments, 0.5 * absolute);
+}
+
 TEST(TrainerOptionsTest, RejectsBadOptionsNamingThem) {
   Dataset d;
   d.observations = FloatMatrix(20, 2);

@@ -110,6 +110,13 @@ TEST_F(SynthesisAnalysisTest, RealTransitionsAnalysedAsSyntheticMatchTheData) {
   EXPECT_LT(report->model_error->normalized_mean, 1e-13);
   EXPECT_EQ(report->model_error->transitions, report->synthetic_transitions);
   EXPECT_DOUBLE_EQ(report->real_model_error->mean, report->model_error->mean);
+  // A real step moves the ball 0.03 on average here; the soft contacts never push it 0.02 into a
+  // wall.
+  EXPECT_GT(report->model_error->mean_step_length, 0.01);
+  EXPECT_LT(report->model_error->mean_step_length, 0.1);
+  EXPECT_DOUBLE_EQ(report->model_error->mean_step_length,
+                   report->real_model_error->mean_step_length);
+  EXPECT_EQ(report->model_error->wall_penetration, 0.0);
 
   ASSERT_TRUE(report->transition_types.has_value());
   EXPECT_EQ(report->transition_types->in2in, 1.0);  // every dataset state has d <= 1
@@ -189,6 +196,29 @@ TEST_F(SynthesisAnalysisTest, KnownPerturbationsGiveTheExpectedStatistics) {
          EXPECT_LT(r.corr_similarity, 1.0 - 1e-3);
          EXPECT_GT(r.ks_per_dim[1], 0.5);
          EXPECT_GT(r.model_error->mean, 1.0);  // s' no longer follows from s
+       }},
+      {"every step doubled",
+       [](TransitionBatch& b) {
+         for (int64_t i = 0; i < b.size(); ++i) {
+           for (int k = 0; k < 2; ++k) {
+             b.next_observations.at(i, k) += b.next_observations.at(i, k) - b.observations.at(i, k);
+           }
+         }
+       },
+       [&](const AnalysisReport& r, const Dataset&) {
+         EXPECT_NEAR(r.model_error->mean_step_length, 2 * r.real_model_error->mean_step_length,
+                     1e-6);
+       }},
+      {"one transition in ten moved into the wall below the goal",
+       [](TransitionBatch& b) {
+         for (int64_t i = 0; i < b.size(); i += 10) {
+           b.observations.at(i, 0) = 1.8f;  // centre of wall cell (2, 1)
+           b.observations.at(i, 1) = 0.8f;
+         }
+       },
+       [&](const AnalysisReport& r, const Dataset&) {
+         EXPECT_NEAR(r.model_error->wall_penetration, 0.1, 0.001);
+         EXPECT_EQ(r.real_model_error->wall_penetration, 0.0);
        }},
   };
   ASSERT_GT(reward_ones, 0);  // the data has rewards to zero

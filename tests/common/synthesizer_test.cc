@@ -15,9 +15,10 @@ class SynthesizerTest : public ::testing::Test {
  protected:
   static constexpr int64_t kObs = 4, kAct = 2, kHorizon = 4;
 
-  std::shared_ptr<const DiffusionModel> MakeModel(Direction direction) {
+  std::shared_ptr<const DiffusionModel> MakeModel(Direction direction,
+                                                  const std::string& env_name = "test-env") {
     ModelSpec spec;
-    spec.env_name = "test-env";
+    spec.env_name = env_name;
     spec.layout = {direction, kObs, kAct, direction == Direction::kTransition ? 0 : kHorizon};
     spec.net.width = 32;
     spec.net.depth = 1;
@@ -26,6 +27,8 @@ class SynthesizerTest : public ::testing::Test {
     stats.obs_std.assign(kObs, 2.0f);
     stats.action_mean.assign(kAct, 0.0f);
     stats.action_std.assign(kAct, 1.0f);
+    stats.delta_mean.assign(kObs, 0.0f);
+    stats.delta_std.assign(kObs, 0.2f);
     stats.reward_std = 1.0f;
     stats.terminal_std = 0.5f;
     auto model = DiffusionModel::Create(spec, stats, 1);
@@ -166,6 +169,44 @@ TEST_F(SynthesizerTest, NoiseControlChangesTheSamples) {
   auto off = Make(Direction::kReverse, false, false)->RunJob(2, 0, nullptr);
   ASSERT_TRUE(on.ok() && off.ok());
   EXPECT_NE(on->observations.data, off->observations.data);
+}
+
+TEST_F(SynthesizerTest, EnvRewardsReplaceTheModelsRewardsWithTheEnvRewardOfEachObservation) {
+  SynthesisOptions options;
+  options.sampling_steps = 4;
+  options.ood_truncation = false;
+  options.states_per_job = 3;
+  options.noises_per_state = 2;
+  auto model_rewards =
+      Synthesizer::Create(MakeModel(Direction::kReverse, "maze2d-umaze"), nullptr, MakePool(false),
+                          options);
+  options.rewards = RewardSource::kEnv;
+  auto env_rewards = Synthesizer::Create(MakeModel(Direction::kReverse, "maze2d-umaze"), nullptr,
+                                         MakePool(false), options);
+  ASSERT_TRUE(model_rewards.ok() && env_rewards.ok()) << env_rewards.status();
+  auto a = (*model_rewards)->RunJob(5, 0, nullptr);
+  auto b = (*env_rewards)->RunJob(5, 0, nullptr);
+  ASSERT_TRUE(a.ok() && b.ok());
+  // Same states and actions; only the rewards differ, and they are the env's for each s.
+  EXPECT_EQ(a->observations.data, b->observations.data);
+  EXPECT_EQ(a->next_observations.data, b->next_observations.data);
+  const EnvReward reward = *EnvReward::ForEnv("maze2d-umaze");
+  for (int64_t r = 0; r < b->size(); ++r) {
+    ASSERT_EQ(b->rewards[r], static_cast<float>(reward(b->observations.row(r)))) << r;
+  }
+  EXPECT_NE(a->rewards, b->rewards);
+
+  // An environment without a known reward function is refused when the synthesizer is made.
+  auto unknown = Synthesizer::Create(MakeModel(Direction::kReverse), nullptr, MakePool(false),
+                                     options);
+  ASSERT_FALSE(unknown.ok());
+  EXPECT_EQ(unknown.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(unknown.status().message().find("rewards = env"), absl::string_view::npos);
+  EXPECT_NE(unknown.status().message().find("test-env"), absl::string_view::npos)
+      << unknown.status();
+  EXPECT_EQ(*ParseRewardSource("env"), RewardSource::kEnv);
+  EXPECT_EQ(*ParseRewardSource(RewardSourceName(RewardSource::kModel)), RewardSource::kModel);
+  EXPECT_FALSE(ParseRewardSource("simulator").ok());
 }
 
 TEST_F(SynthesizerTest, BadOptionsAreRefusedNamingTheField) {

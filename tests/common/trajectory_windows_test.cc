@@ -135,20 +135,22 @@ TEST(NormalizerTest, ZScoresEveryColumnWithTheDatasetStatisticsAndInverts) {
   const Dataset d = CountingDataset({6, 4});
   auto w = TrajectoryWindows::Create(d, Direction::kReverse, 2);
   ASSERT_TRUE(w.ok());
-  const Normalizer n = Normalizer::Fit(d, w->layout());
+  absl::StatusOr<Normalizer> fitted = Normalizer::Fit(d, *w, kLegacyWindowEncoding);
+  ASSERT_TRUE(fitted.ok()) << fitted.status();
+  const Normalizer& n = *fitted;
   // Rows 0..9: observation dim 0 has mean 4.5 and population std sqrt(8.25).
   EXPECT_FLOAT_EQ(n.stats().obs_mean[0], 4.5f);
   EXPECT_NEAR(n.stats().obs_std[0], std::sqrt(8.25), 1e-5);
   std::vector<float> x(12), cond(2);
   w->Fill(0, x.data(), cond.data());
   const std::vector<float> raw = x;
-  n.NormalizeSamples(x.data(), 1);
+  n.EncodeSamples(x.data(), 1);
   for (int col = 0; col < 3; ++col) {
     EXPECT_NEAR(x[col * 4], (raw[col * 4] - 4.5f) / (std::sqrt(8.25f) + 1e-5f), 1e-6);
   }
   n.NormalizeConds(cond.data(), 1);
   EXPECT_FLOAT_EQ(cond[0], x[0]);  // the condition is column 0's state, same statistics
-  n.DenormalizeSamples(x.data(), 1);
+  n.DecodeSamples(x.data(), 1, nullptr);
   for (size_t i = 0; i < x.size(); ++i) EXPECT_NEAR(x[i], raw[i], 1e-3 + 1e-6 * std::abs(raw[i]));
 }
 
@@ -159,13 +161,24 @@ TEST(NormalizerTest, FromStatsRejectsInconsistentStatistics) {
   stats.obs_std = {1, 1};
   stats.action_mean = {0};
   stats.action_std = {1};
-  EXPECT_TRUE(Normalizer::FromStats(stats, layout).ok());
+  EXPECT_TRUE(Normalizer::FromStats(stats, layout, kLegacyWindowEncoding).ok());
+  // Increments need their statistics; absolute states must not carry any.
+  auto missing = Normalizer::FromStats(stats, layout, WindowEncoding{});
+  ASSERT_FALSE(missing.ok());
+  EXPECT_NE(missing.status().message().find("'delta_mean' has 0 values, expected 2"),
+            std::string::npos)
+      << missing.status();
+  stats.delta_mean = {0, 0};
+  stats.delta_std = {1, 1};
+  EXPECT_TRUE(Normalizer::FromStats(stats, layout, WindowEncoding{}).ok());
+  EXPECT_FALSE(Normalizer::FromStats(stats, layout, kLegacyWindowEncoding).ok());
+  EXPECT_FALSE(Normalizer::FromStats(stats, layout, {StateEncoding::kIncrements, 0.0}).ok());
   stats.obs_std = {1};
-  auto bad = Normalizer::FromStats(stats, layout);
+  auto bad = Normalizer::FromStats(stats, layout, WindowEncoding{});
   ASSERT_FALSE(bad.ok());
   EXPECT_NE(bad.status().message().find("obs_std"), std::string::npos);
   stats.obs_std = {1, -1};
-  EXPECT_FALSE(Normalizer::FromStats(stats, layout).ok());
+  EXPECT_FALSE(Normalizer::FromStats(stats, layout, WindowEncoding{}).ok());
 }
 
 }  // namespace

@@ -24,6 +24,8 @@ void WriteTestCheckpoint(const std::string& dir, const TestCheckpointOptions& o)
   stats.obs_std.assign(o.obs_dim, 2.0f);
   stats.action_mean.assign(o.action_dim, 0.0f);
   stats.action_std.assign(o.action_dim, 1.0f);
+  stats.delta_mean.assign(o.obs_dim, 0.0f);
+  stats.delta_std.assign(o.obs_dim, 0.1f);
   stats.reward_std = 1.0f;
   stats.terminal_std = 0.5f;
   auto model = DiffusionModel::Create(spec, stats, o.seed);

@@ -39,6 +39,8 @@ absl::StatusOr<std::string> MakeTinyCheckpoint(const std::string& dir, int64_t s
   stats.obs_std = {0.7f, 0.9f, 1.3f, 1.1f};
   stats.action_mean = {0.0f, 0.0f};
   stats.action_std = {0.6f, 0.5f};
+  stats.delta_mean = {0.0f, 0.0f, 0.0f, 0.0f};
+  stats.delta_std = {0.03f, 0.03f, 0.2f, 0.2f};
   stats.reward_std = 0.5f;
   stats.terminal_std = 0.2f;
   absl::StatusOr<std::unique_ptr<DiffusionModel>> model = DiffusionModel::Create(spec, stats, 5);
