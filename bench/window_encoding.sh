@@ -3,8 +3,8 @@
 # "Window representation"): the quickstart's model size (W256 depth 3, horizon 32, 16,000 steps)
 # trained on one 100k-row maze2d-umaze dataset with each variant, then 20,000 transitions
 # synthesized (--steps Heun steps, detector on for trajectories, off for the transition model) and
-# `rtdiff analyze`d: median one-step MuJoCo model error, mean step length against the data's, kept
-# length, In2Out, and how often the model's reward agrees with the env's reward of the same s
+# `rtdiff analyze`d: median one-step MuJoCo model error, mean step length against the data's, the
+# share of transitions inside walls, kept length, In2Out, and how often the model's reward agrees with the env's reward of the same s
 # (rounded at 0.5). Same data, seeds and budget for every variant; one row per variant.
 #
 #   bash bench/window_encoding.sh [build_dir] [out_dir]
@@ -51,8 +51,8 @@ import json, os, sys
 out, variants = sys.argv[1], sys.argv[2:]
 import h5py, numpy as np
 print("| direction | states | reward weight | train seed | model error median (mean) | "
-      "step length / real | reward agrees with the env's | kept length | In2Out |")
-print("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+      "step length / real | wall penetration | reward agrees with the env's | kept length | In2Out |")
+print("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
 for v in variants:
     direction, encoding, weight, *rest = v.split(":")
     seed = rest[0] if rest else "0"
@@ -67,5 +67,6 @@ for v in variants:
     in2out = f"{t['in2out']:.3f}" if t else "—"
     print(f"| {direction} | {encoding} | {weight} | {seed} | "
           f"{a['model_error_median']:.3g} ({a['model_error_mean']:.3g}) | "
-          f"{a['step_length_ratio']:.2f} | {agree:.3f} | {a['mean_length']:.2f} | {in2out} |")
+          f"{a['step_length_ratio']:.2f} | {a['wall_penetration']:.3f} | {agree:.3f} | "
+          f"{a['mean_length']:.2f} | {in2out} |")
 PY

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "common/d4rl_hdf5.h"
+#include "common/env_reward.h"
 #include "tests/support/cli_runner.h"
 #include "common/synthetic_file.h"
 
@@ -100,7 +101,8 @@ TEST_F(AnalyzeCliTest, JsonLastLineHasEveryKeyAndFractionsSumToOne) {
   for (const char* key : {"transition_types", "ks_mean", "corr_similarity", "model_error_mean",
                           "mean_length", "model_error_median", "model_error_normalized_mean",
                           "real_model_error_mean", "ks_per_dim", "length_histogram",
-                          "states_beyond_dis_m"}) {
+                          "states_beyond_dis_m", "mean_step_length", "real_mean_step_length",
+                          "step_length_ratio", "wall_penetration", "real_wall_penetration"}) {
     EXPECT_TRUE(j.contains(key)) << key << " missing from " << j.dump();
   }
   const nlohmann::json& t = j["transition_types"];
@@ -120,6 +122,10 @@ TEST_F(AnalyzeCliTest, JsonLastLineHasEveryKeyAndFractionsSumToOne) {
   EXPECT_LE(j["corr_similarity"].get<double>(), 1.0);
   EXPECT_GE(j["model_error_mean"].get<double>(), 0.0);
   EXPECT_LT(j["real_model_error_mean"].get<double>(), 3e-13);  // true MuJoCo steps (3e-14)
+  EXPECT_NEAR(j["step_length_ratio"].get<double>(),
+              j["mean_step_length"].get<double>() / j["real_mean_step_length"].get<double>(),
+              1e-12);
+  EXPECT_EQ(j["real_wall_penetration"].get<double>(), 0.0);
   EXPECT_EQ(j["ks_per_dim"].size(), 11u);
   // Every transition belongs to one trajectory of at most the horizon (4).
   const std::vector<int64_t> histogram = j["length_histogram"].get<std::vector<int64_t>>();
@@ -252,6 +258,89 @@ TEST_F(AnalyzeCliTest, UnknownEnvSkipsTheModelErrorWithANote) {
   EXPECT_TRUE(j["model_error_mean"].is_null());
   EXPECT_TRUE(j["transition_types"].is_object());  // the detector still scores the states
   EXPECT_TRUE(j["ks_mean"].is_number());
+}
+
+// `rtdiff synthesize --rewards env`: the same states and actions as the model's rewards, and every
+// reward is the env's reward of the transition's s.
+TEST_F(AnalyzeCliTest, SynthesizeWithEnvRewardsLabelsEachTransitionWithTheEnvsRewardOfS) {
+  const std::string out = Path("aug_env_rewards.hdf5");
+  const RunResult run = RunRtdiff("synthesize --model " + Model() +
+                                  " --steps 4 --num-transitions 200 --rewards env --out " + out);
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  auto model_rewards = ReadSyntheticFile(Synthetic());
+  auto env_rewards = ReadSyntheticFile(out);
+  ASSERT_TRUE(model_rewards.ok() && env_rewards.ok()) << env_rewards.status();
+  EXPECT_EQ(env_rewards->observations.data, model_rewards->observations.data);
+  EXPECT_EQ(env_rewards->actions.data, model_rewards->actions.data);
+  const EnvReward reward = *EnvReward::ForEnv("maze2d-umaze");
+  for (int64_t r = 0; r < env_rewards->size(); ++r) {
+    ASSERT_EQ(env_rewards->rewards[r], static_cast<float>(reward(env_rewards->observations.row(r))))
+        << r;
+  }
+}
+
+TEST_F(AnalyzeCliTest, BadRewardSourcesAndEncodingsAreRefusedNamingTheFlag) {
+  RunResult run = RunRtdiff("synthesize --model " + Model() +
+                            " --num-transitions 10 --rewards simulator --out " + Path("x.hdf5"));
+  EXPECT_EQ(run.exit_code, 2) << run.output;
+  EXPECT_NE(run.output.find("--rewards"), std::string::npos) << run.output;
+  EXPECT_NE(run.output.find("valid: model, env"), std::string::npos) << run.output;
+  // A model of an environment without a known reward function.
+  run = RunRtdiff("synthesize --model " + UnknownEnvModel() +
+                  " --num-transitions 10 --rewards env --out " + Path("x.hdf5"));
+  EXPECT_EQ(run.exit_code, 1) << run.output;
+  EXPECT_NE(run.output.find("rewards = env"), std::string::npos) << run.output;
+  EXPECT_NE(run.output.find("point-2d"), std::string::npos) << run.output;
+  EXPECT_FALSE(fs::exists(Path("x.hdf5")));
+  for (const std::string& flags : {std::string("--state-encoding deltas"),
+                                   std::string("--reward-weight 0"),
+                                   std::string("--reward-weight 1.5")}) {
+    run = RunRtdiff("train --data " + Data() + " --out " + Path("never") + " --steps 5 " + flags);
+    EXPECT_EQ(run.exit_code, 2) << flags << ": " << run.output;
+    EXPECT_NE(run.output.find(flags.substr(0, flags.find(' '))), std::string::npos) << run.output;
+    EXPECT_FALSE(fs::exists(Path("never")));
+  }
+}
+
+// `rtdiff dataset resimulate`: s' becomes MuJoCo's step, so the corrected file's model error is
+// the simulator's own rounding, while (s, a) and the trajectories are kept.
+TEST_F(AnalyzeCliTest, ResimulatedSyntheticFileHasNoModelErrorAndKeepsStatesAndActions) {
+  const std::string out = Path("aug_sim.hdf5");
+  RunResult run = RunRtdiff("dataset resimulate --synthetic " + Synthetic() + " --out " + out);
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_NE(run.output.find("diagnostic"), std::string::npos) << run.output;
+  auto before = ReadSyntheticFile(Synthetic());
+  auto after = ReadSyntheticFile(out);
+  ASSERT_TRUE(before.ok() && after.ok()) << after.status();
+  EXPECT_EQ(after->observations.data, before->observations.data);
+  EXPECT_EQ(after->actions.data, before->actions.data);
+  EXPECT_EQ(after->trajectories.size(), before->trajectories.size());
+  EXPECT_NE(after->next_observations.data, before->next_observations.data);
+  run = RunRtdiff("analyze --json --model " + Model() + " --data " + Data() + " --synthetic " + out);
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const nlohmann::json j = nlohmann::json::parse(LastLine(run.output));
+  EXPECT_LT(j["model_error_mean"].get<double>(), 3e-13);
+}
+
+TEST_F(AnalyzeCliTest, ResimulateRefusesUnknownEnvironmentsAndMissingFiles) {
+  // A synthetic file of the unknown-env model names point-2d.
+  const std::string unknown = Path("aug_unknown_env.hdf5");
+  ASSERT_EQ(RunRtdiff("synthesize --model " + UnknownEnvModel() +
+                      " --steps 4 --num-transitions 20 --out " + unknown)
+                .exit_code,
+            0);
+  RunResult run = RunRtdiff("dataset resimulate --synthetic " + unknown + " --out " + Path("y.hdf5"));
+  EXPECT_EQ(run.exit_code, 2) << run.output;
+  EXPECT_NE(run.output.find("--env"), std::string::npos) << run.output;
+  EXPECT_NE(run.output.find("point-2d"), std::string::npos) << run.output;
+  run = RunRtdiff("dataset resimulate --synthetic " + Path("nope.hdf5") + " --out " + Path("y.hdf5"));
+  EXPECT_EQ(run.exit_code, 1) << run.output;
+  EXPECT_NE(run.output.find("nope.hdf5"), std::string::npos) << run.output;
+  EXPECT_FALSE(fs::exists(Path("y.hdf5")));
+  // --env overrides what the file says.
+  run = RunRtdiff("dataset resimulate --synthetic " + unknown + " --env maze2d-umaze --out " +
+                  Path("y.hdf5"));
+  EXPECT_EQ(run.exit_code, 0) << run.output;
 }
 
 }  // namespace

@@ -254,9 +254,16 @@ TEST_F(ServiceE2eTest, RemoteFilesAreBitIdenticalToLocalWithOneOrTwoWorkers) {
                                        "--states-per-job", "2"};
   ExpectSameTransitions(SynthesizeWithCli("maze", flags, true),
                         SynthesizeWithCli("maze", flags, false), "two workers");
-  EXPECT_TRUE(CoordinatorMetricReaches(R"(rtdiff_requests_total{status="OK"})", 3))
+  // --rewards env travels in the request and the workers label rewards as local mode does.
+  std::vector<std::string> env_flags = flags;
+  env_flags.insert(env_flags.end(), {"--rewards", "env"});
+  const TransitionBatch env_local = SynthesizeWithCli("maze", env_flags, false);
+  ExpectSameTransitions(SynthesizeWithCli("maze", env_flags, true), env_local,
+                        "two workers, env rewards");
+  EXPECT_NE(env_local.rewards, SynthesizeWithCli("maze", flags, false).rewards);
+  EXPECT_TRUE(CoordinatorMetricReaches(R"(rtdiff_requests_total{status="OK"})", 4))
       << CoordinatorMetrics();
-  EXPECT_TRUE(CoordinatorMetricReaches("rtdiff_transitions_total", 5 + 1500 + 1500))
+  EXPECT_TRUE(CoordinatorMetricReaches("rtdiff_transitions_total", 5 + 1500 + 1500 + 1500))
       << CoordinatorMetrics();
 }
 

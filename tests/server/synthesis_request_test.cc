@@ -84,6 +84,21 @@ TEST_F(SynthesisRequestTest, OodTruncationNeedsADetector) {
   EXPECT_TRUE(Check().ok());
 }
 
+TEST_F(SynthesisRequestTest, EnvRewardsNeedARegisteredEnvironmentAndTravelInTheSpec) {
+  request_.mutable_options()->set_rewards(v1::REWARD_SOURCE_ENV);
+  EXPECT_EQ(Check().code(), absl::StatusCode::kFailedPrecondition);  // env_name is empty
+  EXPECT_NE(Check().message().find("options.rewards"), std::string::npos) << Check();
+  EXPECT_NE(Check().message().find("maze@3"), std::string::npos) << Check();
+  model_.info.set_env_name("maze2d-umaze");
+  auto spec = MakeRequestSpec(request_, model_);
+  ASSERT_TRUE(spec.ok()) << spec.status();
+  EXPECT_EQ(spec->options.rewards(), v1::REWARD_SOURCE_ENV);
+  request_.mutable_options()->clear_rewards();
+  spec = MakeRequestSpec(request_, model_);
+  ASSERT_TRUE(spec.ok());
+  EXPECT_EQ(spec->options.rewards(), v1::REWARD_SOURCE_MODEL);
+}
+
 TEST_F(SynthesisRequestTest, ChecksInitialStatesAgainstTheModel) {
   v1::InitialStates* s = request_.mutable_initial_states();
   s->set_rows(2);
