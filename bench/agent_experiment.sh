@@ -24,8 +24,8 @@
 # Budget (environment variables; defaults: docs/results.md "The budget curve"):
 #   RTDIFF_EXP_ENVS            "maze2d-umaze maze2d-medium"
 #   RTDIFF_EXP_DATA_STEPS      dataset rows per env (default 1000000; D4RL: 1M umaze, 2M medium)
-#   RTDIFF_EXP_DIFFUSION_STEPS 16000    optimiser steps of every diffusion model
-#   RTDIFF_EXP_WIDTH / _DEPTH  256 / 3  denoiser size of every diffusion model
+#   RTDIFF_EXP_DIFFUSION_STEPS 32000    optimiser steps of every diffusion model
+#   RTDIFF_EXP_WIDTH / _DEPTH  512 / 4  denoiser size of every diffusion model
 #   RTDIFF_EXP_SYNTHETIC       100000   synthetic transitions per condition
 #   RTDIFF_EXP_UPDATES         50000    RL updates per run (CORL: 1M)
 #   RTDIFF_EXP_EVAL_EVERY      5000     RL evaluation interval
@@ -40,9 +40,9 @@ OUT="${2:-out/agent_experiment}"
 RESULTS_MD="${3:-docs/results.md}"
 ENVS="${RTDIFF_EXP_ENVS:-maze2d-umaze maze2d-medium}"
 DATA_STEPS="${RTDIFF_EXP_DATA_STEPS:-1000000}"
-DIFFUSION_STEPS="${RTDIFF_EXP_DIFFUSION_STEPS:-16000}"
-WIDTH="${RTDIFF_EXP_WIDTH:-256}"
-DEPTH="${RTDIFF_EXP_DEPTH:-3}"
+DIFFUSION_STEPS="${RTDIFF_EXP_DIFFUSION_STEPS:-32000}"
+WIDTH="${RTDIFF_EXP_WIDTH:-512}"
+DEPTH="${RTDIFF_EXP_DEPTH:-4}"
 SYNTHETIC="${RTDIFF_EXP_SYNTHETIC:-100000}"
 UPDATES="${RTDIFF_EXP_UPDATES:-50000}"
 EVAL_EVERY="${RTDIFF_EXP_EVAL_EVERY:-5000}"

@@ -2,8 +2,8 @@
 # The diffusion budget curve (issue 11, docs/results.md "The budget curve"): reverse (RTDiff) and
 # transition (SynthER-style) models trained at a few widths, depths and step counts on one
 # maze2d-umaze dataset, each synthesizing 20,000 transitions that `rtdiff analyze` steps through
-# MuJoCo. Plots median one-step model error and step-length ratio (synthetic / real) against
-# training minutes (OUT/budget_curve.png, copied to docs/images/ with --docs), and prints the
+# MuJoCo. Plots the median and mean one-step model error and the step-length ratio (synthetic /
+# real) against training minutes (OUT/budget_curve.png, copied to docs/images/ with --docs), and prints the
 # table. Every model uses the default window encoding; one training thread each, PARALLEL at once.
 #
 #   bash bench/budget_curve.sh [build_dir] [out_dir] [--docs]
@@ -15,7 +15,7 @@ set -euo pipefail
 BUILD_DIR="${1:-build}"
 OUT="${2:-out/budget_curve}"
 DOCS="${3:-}"
-CONFIGS="${RTDIFF_BUDGET_CONFIGS:-256x3:4000 256x3:8000 256x3:16000 256x3:32000 512x4:8000 512x4:16000 512x4:32000}"
+CONFIGS="${RTDIFF_BUDGET_CONFIGS:-256x3:4000 256x3:8000 256x3:16000 256x3:32000 512x4:8000 512x4:16000 512x4:32000 512x4:64000}"
 DATA_STEPS="${RTDIFF_BUDGET_DATA_STEPS:-1000000}"
 SAMPLING_STEPS="${RTDIFF_BUDGET_SAMPLING_STEPS:-128}"
 PARALLEL="${RTDIFF_BUDGET_PARALLEL:-2}"
@@ -65,9 +65,9 @@ for c in configs:
         rows.append(dict(direction=d, width=int(width), depth=int(depth), steps=int(steps),
                          minutes=m["training"]["seconds"] / 60, median=a["model_error_median"],
                          mean=a["model_error_mean"], step=a["step_length_ratio"],
-                         length=a["mean_length"]))
+                         wall=a["wall_penetration"], length=a["mean_length"]))
 json.dump(rows, open(os.path.join(out, "budget_curve.json"), "w"), indent=1)
-fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
 markers = {"reverse": "o", "transition": "s", "forward": "^"}
 for d in directions:
     for size in sorted({(r["width"], r["depth"]) for r in rows}):
@@ -78,17 +78,20 @@ for d in directions:
         label = f"{d} W{size[0]} D{size[1]}"
         axes[0].plot([p["minutes"] for p in pts], [p["median"] for p in pts],
                      marker=markers.get(d, "x"), label=label)
-        axes[1].plot([p["minutes"] for p in pts], [p["step"] for p in pts],
+        axes[1].plot([p["minutes"] for p in pts], [p["mean"] for p in pts],
                      marker=markers.get(d, "x"), label=label)
-axes[0].set_yscale("log")
-axes[0].set_ylabel("median one-step model error ‖T(s,a) − s′‖²")
-axes[1].axhspan(0.75, 1.25, color="green", alpha=0.1, label="within 25% of real")
-axes[1].axhline(1.0, color="gray", lw=0.8)
-axes[1].set_ylabel("mean step length, synthetic / real")
+        axes[2].plot([p["minutes"] for p in pts], [p["step"] for p in pts],
+                     marker=markers.get(d, "x"), label=label)
+for ax, what in ((axes[0], "median"), (axes[1], "mean")):
+    ax.set_yscale("log")
+    ax.set_ylabel(f"{what} one-step model error ‖T(s,a) − s′‖²")
+axes[2].axhspan(0.75, 1.25, color="green", alpha=0.1, label="within 25% of real")
+axes[2].axhline(1.0, color="gray", lw=0.8)
+axes[2].set_ylabel("mean step length, synthetic / real")
 for ax in axes:
     ax.set_xlabel("training minutes (one thread, this machine)")
     ax.grid(alpha=0.3)
-axes[1].legend(fontsize=7)
+axes[2].legend(fontsize=7)
 fig.suptitle("maze2d-umaze: model quality against diffusion training budget")
 fig.tight_layout()
 png = os.path.join(out, "budget_curve.png")
@@ -96,10 +99,10 @@ fig.savefig(png, dpi=110)
 if docs == "--docs":
     shutil.copy(png, "docs/images/budget_curve.png")
 print("| direction | W | depth | steps | training min | model error median (mean) | "
-      "step length / real | kept length |")
-print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+      "step length / real | wall penetration | kept length |")
+print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
 for r in sorted(rows, key=lambda r: (r["direction"], r["width"], r["steps"])):
     print(f"| {r['direction']} | {r['width']} | {r['depth']} | {r['steps']:,} | "
           f"{r['minutes']:.1f} | {r['median']:.3g} ({r['mean']:.3g}) | {r['step']:.2f} | "
-          f"{r['length']:.2f} |")
+          f"{r['wall']:.3f} | {r['length']:.2f} |")
 PY

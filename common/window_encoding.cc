@@ -1,21 +1,22 @@
 #include "common/window_encoding.h"
 
 #include <cmath>
-#include <vector>
 
 #include "absl/strings/str_cat.h"
 
 namespace rtdiff {
 namespace {
 
-// The offsets of the states in a sample, column 0 first: every column for trajectory windows,
-// s and s' for a transition row.
-std::vector<int64_t> StateOffsets(const WindowLayout& layout) {
-  if (layout.direction == Direction::kTransition) return {0, layout.column_width()};
-  std::vector<int64_t> offsets;
-  for (int64_t c = 0; c < layout.num_columns(); ++c) offsets.push_back(c * layout.column_width());
-  return offsets;
-}
+// The states of a sample, column 0 first: every column of a trajectory window, or s and s' of a
+// transition row. No allocation: these run on every sample of every training step.
+struct StateSlots {
+  explicit StateSlots(const WindowLayout& layout)
+      : count(layout.direction == Direction::kTransition ? 2 : layout.num_columns()),
+        stride(layout.column_width()) {}
+  int64_t offset(int64_t slot) const { return slot * stride; }
+  int64_t count;
+  int64_t stride;  // a transition's s' follows its (s, a, r) column, as a next column would
+};
 
 }  // namespace
 
@@ -39,23 +40,25 @@ absl::Status ValidateWindowEncoding(const WindowEncoding& encoding) {
 }
 
 void StatesToIncrements(const WindowLayout& layout, float* sample) {
-  const std::vector<int64_t> at = StateOffsets(layout);
-  // Last column first, so every difference reads its neighbour before that one is replaced.
-  for (size_t c = at.size() - 1; c >= 1; --c) {
-    for (int64_t k = 0; k < layout.obs_dim; ++k) {
-      sample[at[c] + k] = static_cast<float>(static_cast<double>(sample[at[c] + k]) -
-                                             static_cast<double>(sample[at[c - 1] + k]));
+  const StateSlots slots(layout);
+  for (int64_t k = 0; k < layout.obs_dim; ++k) {
+    // Last slot first, so every difference reads its neighbour before that one is replaced.
+    for (int64_t c = slots.count - 1; c >= 1; --c) {
+      float& state = sample[slots.offset(c) + k];
+      state = static_cast<float>(static_cast<double>(state) -
+                                 static_cast<double>(sample[slots.offset(c - 1) + k]));
     }
   }
 }
 
 void IncrementsToStates(const WindowLayout& layout, float* sample) {
-  const std::vector<int64_t> at = StateOffsets(layout);
-  std::vector<double> state(sample, sample + layout.obs_dim);  // column 0
-  for (size_t c = 1; c < at.size(); ++c) {
-    for (int64_t k = 0; k < layout.obs_dim; ++k) {
-      state[k] += sample[at[c] + k];
-      sample[at[c] + k] = static_cast<float>(state[k]);
+  const StateSlots slots(layout);
+  for (int64_t k = 0; k < layout.obs_dim; ++k) {
+    double state = sample[k];  // column 0
+    for (int64_t c = 1; c < slots.count; ++c) {
+      float& increment = sample[slots.offset(c) + k];
+      state += increment;
+      increment = static_cast<float>(state);
     }
   }
 }
