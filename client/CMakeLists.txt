@@ -20,12 +20,12 @@ configure_file(plot_learning_curve.py ${PROJECT_BINARY_DIR}/share/rtdiff/plot_le
 # the client library.
 rtdiff_cc_library(NAME rtdiff_wire
   SRCS wire_format.cc
-  PUBLIC_DEPS rtdiff_proto rtdiff_synthesis gRPC::grpc++ absl::status)
+  PUBLIC_DEPS rtdiff_proto rtdiff_synthesis_options gRPC::grpc++ absl::status)
 
 # The C++ client library of rtdiff.v1.SynthesisService.
 rtdiff_cc_library(NAME rtdiff_client
   SRCS synthesis_client.cc
-  PUBLIC_DEPS rtdiff_synthesis
+  PUBLIC_DEPS rtdiff_synthesis_options
   DEPS rtdiff_wire)
 
 # The offline RL agents (TD3+BC, IQL) on LibTorch and their replay (torch-free headers, except

@@ -25,7 +25,7 @@
 #include "client/offline_agent.h"
 #include "common/dataset.h"
 #include "common/rng.h"
-#include "common/synthesizer.h"
+#include "common/transition_batch.h"
 
 namespace rtdiff {
 

@@ -16,7 +16,8 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "common/synthesizer.h"
+#include "common/synthesis_options.h"
+#include "common/transition_batch.h"
 
 namespace rtdiff {
 

@@ -13,7 +13,8 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "common/synthesizer.h"
+#include "common/synthesis_options.h"
+#include "common/transition_batch.h"
 #include "rtdiff/v1/synthesis.pb.h"
 
 namespace rtdiff {

@@ -1,11 +1,15 @@
 # The engine: no gRPC in here.
 
 rtdiff_cc_library(NAME rtdiff_base
-  SRCS rng.cc dataset.cc statistics.cc noise_control.cc heap_tuning.cc
+  SRCS rng.cc dataset.cc statistics.cc noise_control.cc heap_tuning.cc transition_batch.cc
+       durable_file.cc
   PUBLIC_DEPS absl::status absl::statusor absl::strings)
 
+# What a synthesis request may set; torch-free, so the coordinator validates requests with it.
+rtdiff_cc_library(NAME rtdiff_synthesis_options SRCS synthesis_options.cc PUBLIC_DEPS rtdiff_base)
+
 rtdiff_cc_library(NAME rtdiff_data
-  SRCS d4rl_hdf5.cc
+  SRCS d4rl_hdf5.cc synthetic_file.cc
   PUBLIC_DEPS rtdiff_base
   DEPS hdf5::hdf5_cpp hdf5::hdf5)
 
@@ -29,12 +33,17 @@ rtdiff_cc_library(NAME rtdiff_diffusion
   SRCS denoiser.cc edm.cc diffusion_model.cc trainer.cc
   PUBLIC_DEPS rtdiff_windows ${TORCH_LIBRARIES})
 
-# Checkpoint directories (manifest, weights, state pool, loss log), verified by sha256.
+# Checkpoint directories (manifest, weights, state pool, loss log), verified by sha256: the
+# torch-free manifest part, then the part that saves and loads the model's weights.
 find_package(OpenSSL REQUIRED)
-rtdiff_cc_library(NAME rtdiff_checkpoint
-  SRCS checkpoint.cc sha256.cc
-  PUBLIC_DEPS rtdiff_diffusion
+rtdiff_cc_library(NAME rtdiff_checkpoint_manifest
+  SRCS checkpoint_manifest.cc sha256.cc
+  PUBLIC_DEPS rtdiff_windows
   DEPS nlohmann_json::nlohmann_json OpenSSL::Crypto)
+
+rtdiff_cc_library(NAME rtdiff_checkpoint
+  SRCS checkpoint.cc
+  PUBLIC_DEPS rtdiff_checkpoint_manifest rtdiff_diffusion)
 
 # LibTorch / BLAS thread configuration (once at program start); torch-free header.
 rtdiff_cc_library(NAME rtdiff_compute
@@ -50,8 +59,8 @@ rtdiff_cc_library(NAME rtdiff_ood
   DEPS ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json)
 
 rtdiff_cc_library(NAME rtdiff_synthesis
-  SRCS synthesizer.cc synthetic_file.cc
-  PUBLIC_DEPS rtdiff_checkpoint rtdiff_ood rtdiff_diffusion rtdiff_env_spec
+  SRCS synthesizer.cc
+  PUBLIC_DEPS rtdiff_checkpoint rtdiff_ood rtdiff_diffusion rtdiff_env_spec rtdiff_synthesis_options
   DEPS rtdiff_data)
 
 # Judging synthetic data against its dataset (design §1.7): KS, correlations, model error against

@@ -1,26 +1,18 @@
 #include "common/checkpoint.h"
 
-#include <algorithm>
-
-#include <fcntl.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
-#include <charconv>
 #include <chrono>
-#include <cmath>
-#include <cstring>
 #include <filesystem>
-#include <fstream>
 #include <map>
-#include <nlohmann/json.hpp>
-#include <sstream>
 #include <system_error>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
-#include "absl/strings/str_split.h"
+#include "common/durable_file.h"
 #include "common/sha256.h"
 #include "common/status_macros.h"
 
@@ -28,614 +20,12 @@ namespace rtdiff {
 namespace {
 
 namespace fs = std::filesystem;
-using nlohmann::json;
-
-struct FileEntry {
-  std::string sha256;
-  int64_t bytes = 0;
-};
-
-// The manifest, parsed and checked for internal consistency.
-struct Manifest {
-  ModelSpec spec;
-  NormalizerStats stats;
-  TrainSummary summary;  // without loss_log
-  int64_t pool_rows = 0;
-  std::map<std::string, FileEntry> files;
-};
 
 std::string PathIn(const fs::path& dir, const std::string& name) { return (dir / name).string(); }
-
-int64_t StatePoolBytes(int64_t rows, int64_t obs_dim) { return rows * (4 * obs_dim + 1); }
-
-// ---------------------------------------------------------------------------------------------
-// Low-level file I/O.
-
-absl::Status IoError(const std::string& path, const std::string& what, int err) {
-  return absl::ErrnoToStatus(err, absl::StrCat(path, ": ", what));
-}
-
-absl::Status WriteFileDurably(const std::string& path, const std::string& bytes) {
-  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) return IoError(path, "cannot create", errno);
-  size_t done = 0;
-  while (done < bytes.size()) {
-    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
-    if (n < 0 && errno == EINTR) continue;
-    if (n < 0) {
-      const int err = errno;
-      ::close(fd);
-      return IoError(path, "write failed", err);
-    }
-    done += static_cast<size_t>(n);
-  }
-  if (::fsync(fd) != 0) {
-    const int err = errno;
-    ::close(fd);
-    return IoError(path, "fsync failed", err);
-  }
-  if (::close(fd) != 0) return IoError(path, "close failed", errno);
-  return absl::OkStatus();
-}
-
-// fsync of a file written by someone else (LibTorch) or of a directory (to persist renames).
-absl::Status SyncPath(const std::string& path, bool directory) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | (directory ? O_DIRECTORY : 0));
-  if (fd < 0) return IoError(path, "cannot open to sync", errno);
-  const int rc = ::fsync(fd);
-  const int err = errno;
-  ::close(fd);
-  if (rc != 0) return IoError(path, "fsync failed", err);
-  return absl::OkStatus();
-}
-
-absl::StatusOr<std::string> ReadFileBytes(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return absl::FailedPreconditionError(absl::StrCat(path, ": cannot open for reading"));
-  std::ostringstream buffer;
-  buffer << in.rdbuf();
-  if (in.bad()) return absl::FailedPreconditionError(absl::StrCat(path, ": read error"));
-  return std::move(buffer).str();
-}
-
-// ---------------------------------------------------------------------------------------------
-// Encodings of the state pool and the loss log.
-
-void AppendUint32Le(uint32_t v, std::string* out) {
-  for (int i = 0; i < 4; ++i) out->push_back(static_cast<char>((v >> (8 * i)) & 0xff));
-}
-
-uint32_t ReadUint32Le(const char* p) {
-  uint32_t v = 0;
-  for (int i = 0; i < 4; ++i)
-    v |= static_cast<uint32_t>(static_cast<unsigned char>(p[i])) << (8 * i);
-  return v;
-}
-
-std::string EncodeStatePool(const StatePool& pool) {
-  std::string out;
-  out.reserve(static_cast<size_t>(StatePoolBytes(pool.states.rows, pool.states.cols)));
-  for (float x : pool.states.data) {
-    uint32_t bits;
-    std::memcpy(&bits, &x, sizeof(bits));
-    AppendUint32Le(bits, &out);
-  }
-  for (uint8_t t : pool.terminal) out.push_back(static_cast<char>(t));
-  return out;
-}
-
-absl::StatusOr<StatePool> DecodeStatePool(const std::string& path, const std::string& bytes,
-                                          int64_t rows, int64_t obs_dim) {
-  const int64_t expected = StatePoolBytes(rows, obs_dim);
-  if (static_cast<int64_t>(bytes.size()) != expected) {
-    return absl::FailedPreconditionError(
-        absl::StrCat(path, ": ", bytes.size(), " bytes, expected rows·(4·obs_dim+1) = ", rows,
-                     "·(4·", obs_dim, "+1) = ", expected, " for the manifest's state_pool"));
-  }
-  StatePool pool;
-  pool.states = FloatMatrix(rows, obs_dim);
-  const char* p = bytes.data();
-  for (float& x : pool.states.data) {
-    const uint32_t bits = ReadUint32Le(p);
-    std::memcpy(&x, &bits, sizeof(x));
-    p += 4;
-  }
-  for (int64_t i = 0; i < pool.states.rows * pool.states.cols; ++i) {
-    if (!std::isfinite(pool.states.data[static_cast<size_t>(i)])) {
-      return absl::FailedPreconditionError(
-          absl::StrCat(path, ": state at row ", i / obs_dim, " holds a non-finite value"));
-    }
-  }
-  pool.terminal.assign(p, p + rows);
-  for (int64_t r = 0; r < rows; ++r) {
-    const int flag = pool.terminal[static_cast<size_t>(r)];
-    if (flag > 1) {
-      return absl::FailedPreconditionError(
-          absl::StrCat(path, ": terminal flag of row ", r, " is ", flag, ", expected 0 or 1"));
-    }
-  }
-  return pool;
-}
-
-// Shortest text that parses back to the same double ("nan", "inf" for non-finite values).
-std::string FormatDouble(double v) {
-  char buf[64];
-  const auto result = std::to_chars(buf, buf + sizeof(buf), v);
-  return std::string(buf, result.ptr);
-}
-
-bool ParseDouble(const std::string& text, double* v) {
-  const char* end = text.data() + text.size();
-  const auto result = std::from_chars(text.data(), end, *v);
-  return result.ec == std::errc() && result.ptr == end;
-}
-
-bool ParseInt(const std::string& text, int64_t* v) {
-  const char* end = text.data() + text.size();
-  const auto result = std::from_chars(text.data(), end, *v);
-  return result.ec == std::errc() && result.ptr == end;
-}
-
-constexpr char kLossLogHeader[] = "step,loss,lr";
-
-std::string EncodeLossLog(const std::vector<LossRecord>& log) {
-  std::string out = absl::StrCat(kLossLogHeader, "\n");
-  for (const LossRecord& r : log) {
-    absl::StrAppend(&out, r.step, ",", FormatDouble(r.loss), ",", FormatDouble(r.lr), "\n");
-  }
-  return out;
-}
-
-absl::StatusOr<std::vector<LossRecord>> DecodeLossLog(const std::string& path,
-                                                      const std::string& text) {
-  std::vector<std::string> lines = absl::StrSplit(text, '\n');
-  if (!lines.empty() && lines.back().empty()) lines.pop_back();
-  if (lines.empty() || lines[0] != kLossLogHeader) {
-    return absl::FailedPreconditionError(
-        absl::StrCat(path, ": expected the header '", kLossLogHeader, "' on line 1"));
-  }
-  std::vector<LossRecord> log;
-  for (size_t i = 1; i < lines.size(); ++i) {
-    const std::vector<std::string> fields = absl::StrSplit(lines[i], ',');
-    LossRecord r;
-    if (fields.size() != 3 || !ParseInt(fields[0], &r.step) || !ParseDouble(fields[1], &r.loss) ||
-        !ParseDouble(fields[2], &r.lr)) {
-      return absl::FailedPreconditionError(absl::StrCat(path, ": line ", i + 1, ": expected ",
-                                                        kLossLogHeader, ", got '", lines[i], "'"));
-    }
-    log.push_back(r);
-  }
-  return log;
-}
-
-// ---------------------------------------------------------------------------------------------
-// The manifest.
-
-std::vector<double> ToDoubles(const std::vector<float>& v) { return {v.begin(), v.end()}; }
-
-// Written in this field order (ordered_json) so the file reads top-down; readers do not care.
-nlohmann::ordered_json BuildManifest(const DiffusionModel& model, const TrainSummary& s,
-                                     int64_t pool_rows,
-                                     const std::map<std::string, FileEntry>& files) {
-  using json = nlohmann::ordered_json;
-  const ModelSpec& spec = model.spec();
-  const WindowLayout& layout = spec.layout;
-  const NormalizerStats& n = model.normalizer().stats();
-  json files_json = json::object();
-  for (const auto& [name, entry] : files) {
-    files_json[name] = {{"sha256", entry.sha256}, {"bytes", entry.bytes}};
-  }
-  json normalizer = {{"obs_mean", ToDoubles(n.obs_mean)},
-                     {"obs_std", ToDoubles(n.obs_std)},
-                     {"action_mean", ToDoubles(n.action_mean)},
-                     {"action_std", ToDoubles(n.action_std)},
-                     {"reward_mean", static_cast<double>(n.reward_mean)},
-                     {"reward_std", static_cast<double>(n.reward_std)},
-                     {"terminal_mean", static_cast<double>(n.terminal_mean)},
-                     {"terminal_std", static_cast<double>(n.terminal_std)}};
-  if (spec.encoding.states == StateEncoding::kIncrements) {
-    normalizer["delta_mean"] = ToDoubles(n.delta_mean);
-    normalizer["delta_std"] = ToDoubles(n.delta_std);
-  }
-  return {
-      {"schema_version", kCheckpointSchemaVersion},
-      {"format", kCheckpointFormat},
-      {"env_name", spec.env_name},
-      {"direction", DirectionName(layout.direction)},
-      {"horizon", layout.horizon},
-      {"obs_dim", layout.obs_dim},
-      {"action_dim", layout.action_dim},
-      {"sample_dim", layout.sample_dim()},
-      {"cond_dim", layout.cond_dim()},
-      {"encoding",
-       {{"states", StateEncodingName(spec.encoding.states)},
-        {"reward_weight", spec.encoding.reward_weight}}},
-      {"network",
-       {{"width", spec.net.width},
-        {"depth", spec.net.depth},
-        {"time_dim", spec.net.time_dim},
-        {"fourier_dim", spec.net.fourier_dim}}},
-      {"edm",
-       {{"sigma_data", spec.edm.sigma_data},
-        {"p_mean", spec.edm.p_mean},
-        {"p_std", spec.edm.p_std},
-        {"sigma_min", spec.edm.sigma_min},
-        {"sigma_max", spec.edm.sigma_max},
-        {"rho", spec.edm.rho},
-        {"s_churn", spec.edm.s_churn},
-        {"s_tmin", spec.edm.s_tmin},
-        {"s_tmax", spec.edm.s_tmax},
-        {"s_noise", spec.edm.s_noise},
-        {"sampling_steps", spec.edm.sampling_steps}}},
-      {"normalizer", normalizer},
-      {"training",
-       {{"steps_requested", s.steps_requested},
-        {"steps_done", s.steps_done},
-        {"partial", s.partial},
-        {"batch", s.batch},
-        {"lr", s.lr},
-        {"seed", s.seed},
-        {"windows", s.windows},
-        {"episodes_used", s.episodes_used},
-        {"episodes_skipped", s.episodes_skipped},
-        {"first_loss", s.first_loss},  // a non-finite loss is stored as null
-        {"final_loss", s.final_loss},
-        {"seconds", s.seconds}}},
-      {"state_pool", {{"rows", pool_rows}, {"obs_dim", layout.obs_dim}}},
-      {"files", files_json},
-  };
-}
-
-// Typed access to dotted fields ("network.width") with errors naming the manifest and the field.
-class ManifestFields {
- public:
-  ManifestFields(std::string path, const json& root) : path_(std::move(path)), root_(root) {}
-
-  absl::Status Error(const std::string& what) const {
-    return absl::FailedPreconditionError(absl::StrCat(path_, ": ", what));
-  }
-
-  absl::StatusOr<const json*> Get(const std::string& field) const {
-    const json* node = &root_;
-    for (const absl::string_view key : absl::StrSplit(field, '.')) {
-      if (!node->is_object()) return Error(absl::StrCat("field '", field, "' is missing"));
-      const auto it = node->find(std::string(key));
-      if (it == node->end()) return Error(absl::StrCat("field '", field, "' is missing"));
-      node = &*it;
-    }
-    return node;
-  }
-
-  absl::StatusOr<int64_t> Int(const std::string& field) const {
-    RTDIFF_ASSIGN_OR_RETURN(const json* v, Get(field));
-    if (!v->is_number_integer() ||
-        (v->is_number_unsigned() && v->get<uint64_t>() > static_cast<uint64_t>(INT64_MAX))) {
-      return TypeError(field, "an integer", *v);
-    }
-    return v->get<int64_t>();
-  }
-
-  absl::StatusOr<uint64_t> Uint(const std::string& field) const {
-    RTDIFF_ASSIGN_OR_RETURN(const json* v, Get(field));
-    if (!v->is_number_unsigned()) return TypeError(field, "an integer >= 0", *v);
-    return v->get<uint64_t>();
-  }
-
-  // `null_is_nan`: fields whose non-finite values nlohmann wrote as null (training losses).
-  absl::StatusOr<double> Double(const std::string& field, bool null_is_nan = false) const {
-    RTDIFF_ASSIGN_OR_RETURN(const json* v, Get(field));
-    if (null_is_nan && v->is_null()) return std::nan("");
-    if (!v->is_number()) return TypeError(field, "a number", *v);
-    return v->get<double>();
-  }
-
-  absl::StatusOr<float> Float(const std::string& field) const {
-    RTDIFF_ASSIGN_OR_RETURN(double v, Double(field));
-    return static_cast<float>(v);
-  }
-
-  absl::StatusOr<std::vector<float>> FloatVector(const std::string& field) const {
-    RTDIFF_ASSIGN_OR_RETURN(const json* v, Get(field));
-    if (!v->is_array()) return TypeError(field, "an array of numbers", *v);
-    std::vector<float> out;
-    for (const json& x : *v) {
-      if (!x.is_number()) return TypeError(field, "an array of numbers", *v);
-      out.push_back(static_cast<float>(x.get<double>()));
-    }
-    return out;
-  }
-
-  absl::StatusOr<bool> Bool(const std::string& field) const {
-    RTDIFF_ASSIGN_OR_RETURN(const json* v, Get(field));
-    if (!v->is_boolean()) return TypeError(field, "true or false", *v);
-    return v->get<bool>();
-  }
-
-  absl::StatusOr<std::string> String(const std::string& field) const {
-    RTDIFF_ASSIGN_OR_RETURN(const json* v, Get(field));
-    if (!v->is_string()) return TypeError(field, "a string", *v);
-    return v->get<std::string>();
-  }
-
- private:
-  absl::Status TypeError(const std::string& field, const char* expected, const json& v) const {
-    std::string shown = v.dump();
-    if (shown.size() > 40) shown = shown.substr(0, 40) + "...";
-    return Error(absl::StrCat("field '", field, "' must be ", expected, ", got ", shown));
-  }
-
-  std::string path_;
-  const json& root_;
-};
-
-bool IsHexDigest(const std::string& s) {
-  if (s.size() != 64) return false;
-  for (char c : s) {
-    if (!((c >= '0' && c <= '9') || (c >= 'a' && c <= 'f'))) return false;
-  }
-  return true;
-}
-
-// A plain file name inside the checkpoint directory: no separators, no "." or "..".
-bool IsPlainFileName(const std::string& name) {
-  return !name.empty() && name != "." && name != ".." && name.find('/') == std::string::npos &&
-         name.find('\\') == std::string::npos && name != kManifestFile;
-}
-
-absl::StatusOr<std::map<std::string, FileEntry>> ParseFiles(const ManifestFields& m) {
-  RTDIFF_ASSIGN_OR_RETURN(const json* files, m.Get("files"));
-  if (!files->is_object())
-    return m.Error("field 'files' must be an object of name: {sha256, bytes}");
-  std::map<std::string, FileEntry> out;
-  for (const auto& [name, entry] : files->items()) {
-    if (!IsPlainFileName(name)) {
-      return m.Error(absl::StrCat("files lists '", name,
-                                  "', which is not a plain file name inside the checkpoint"));
-    }
-    // File names hold dots, so these fields are read directly rather than by dotted path.
-    const std::string field = absl::StrCat("files[\"", name, "\"]");
-    const json* sha256 = entry.is_object() && entry.contains("sha256") ? &entry["sha256"] : nullptr;
-    const json* bytes = entry.is_object() && entry.contains("bytes") ? &entry["bytes"] : nullptr;
-    if (sha256 == nullptr || !sha256->is_string() || !IsHexDigest(sha256->get<std::string>())) {
-      return m.Error(absl::StrCat("field '", field, ".sha256' must be 64 lowercase hex digits"));
-    }
-    if (bytes == nullptr || !bytes->is_number_unsigned() ||
-        bytes->get<uint64_t>() > static_cast<uint64_t>(INT64_MAX)) {
-      return m.Error(absl::StrCat("field '", field, ".bytes' must be an integer >= 0"));
-    }
-    out.emplace(name, FileEntry{sha256->get<std::string>(), bytes->get<int64_t>()});
-  }
-  for (const char* required : {kWeightsFile, kStatePoolFile, kLossLogFile}) {
-    if (out.count(required) == 0) {
-      return m.Error(absl::StrCat("files has no entry for '", required, "'"));
-    }
-  }
-  return out;
-}
-
-absl::StatusOr<Manifest> ParseManifest(const std::string& path, const std::string& text) {
-  json root;
-  try {
-    root = json::parse(text);
-  } catch (const json::parse_error& e) {
-    return absl::FailedPreconditionError(absl::StrCat(path, ": not valid JSON: ", e.what()));
-  }
-  if (!root.is_object()) {
-    return absl::FailedPreconditionError(absl::StrCat(path, ": expected a JSON object"));
-  }
-  const ManifestFields m(path, root);
-  RTDIFF_ASSIGN_OR_RETURN(const std::string format, m.String("format"));
-  if (format != kCheckpointFormat) {
-    return m.Error(absl::StrCat("format is '", format, "', expected '", kCheckpointFormat, "'"));
-  }
-  RTDIFF_ASSIGN_OR_RETURN(const int64_t version, m.Int("schema_version"));
-  if (version < kOldestCheckpointSchemaVersion || version > kCheckpointSchemaVersion) {
-    return m.Error(absl::StrCat("schema_version ", version, " is not supported; this build reads ",
-                                kOldestCheckpointSchemaVersion, " to ", kCheckpointSchemaVersion));
-  }
-
-  Manifest out;
-  ModelSpec& spec = out.spec;
-  RTDIFF_ASSIGN_OR_RETURN(spec.env_name, m.String("env_name"));
-  RTDIFF_ASSIGN_OR_RETURN(const std::string direction, m.String("direction"));
-  absl::StatusOr<Direction> parsed_direction = ParseDirection(direction);
-  if (!parsed_direction.ok()) {
-    return m.Error(absl::StrCat("field 'direction': ", parsed_direction.status().message()));
-  }
-  spec.layout.direction = *parsed_direction;
-  spec.encoding = kLegacyWindowEncoding;  // schema 1 did not record it
-  if (version == 1 && m.Get("encoding").ok()) {
-    // Reading such a manifest as schema 1 would decode increments as absolute states.
-    return m.Error("field 'encoding' is not part of schema_version 1 (a newer checkpoint whose "
-                   "schema_version was edited?)");
-  }
-  if (version >= 2) {
-    RTDIFF_ASSIGN_OR_RETURN(const std::string states, m.String("encoding.states"));
-    absl::StatusOr<StateEncoding> parsed_states = ParseStateEncoding(states);
-    if (!parsed_states.ok()) {
-      return m.Error(absl::StrCat("field 'encoding.states': ", parsed_states.status().message()));
-    }
-    spec.encoding.states = *parsed_states;
-    RTDIFF_ASSIGN_OR_RETURN(spec.encoding.reward_weight, m.Double("encoding.reward_weight"));
-  }
-  int64_t sample_dim = 0, cond_dim = 0, pool_obs_dim = 0;
-  for (auto [field, value] : {
-           std::pair{"horizon", &spec.layout.horizon},
-           std::pair{"obs_dim", &spec.layout.obs_dim},
-           std::pair{"action_dim", &spec.layout.action_dim},
-           std::pair{"sample_dim", &sample_dim},
-           std::pair{"cond_dim", &cond_dim},
-           std::pair{"network.width", &spec.net.width},
-           std::pair{"network.depth", &spec.net.depth},
-           std::pair{"network.time_dim", &spec.net.time_dim},
-           std::pair{"network.fourier_dim", &spec.net.fourier_dim},
-           std::pair{"edm.sampling_steps", &spec.edm.sampling_steps},
-           std::pair{"state_pool.rows", &out.pool_rows},
-           std::pair{"state_pool.obs_dim", &pool_obs_dim},
-       }) {
-    RTDIFF_ASSIGN_OR_RETURN(*value, m.Int(field));
-  }
-  for (auto [field, value] : {
-           std::pair{"edm.sigma_data", &spec.edm.sigma_data},
-           std::pair{"edm.p_mean", &spec.edm.p_mean},
-           std::pair{"edm.p_std", &spec.edm.p_std},
-           std::pair{"edm.sigma_min", &spec.edm.sigma_min},
-           std::pair{"edm.sigma_max", &spec.edm.sigma_max},
-           std::pair{"edm.rho", &spec.edm.rho},
-           std::pair{"edm.s_churn", &spec.edm.s_churn},
-           std::pair{"edm.s_tmin", &spec.edm.s_tmin},
-           std::pair{"edm.s_tmax", &spec.edm.s_tmax},
-           std::pair{"edm.s_noise", &spec.edm.s_noise},
-       }) {
-    RTDIFF_ASSIGN_OR_RETURN(*value, m.Double(field));
-  }
-
-  NormalizerStats& n = out.stats;
-  for (auto [field, value] : {
-           std::pair{"normalizer.obs_mean", &n.obs_mean},
-           std::pair{"normalizer.obs_std", &n.obs_std},
-           std::pair{"normalizer.action_mean", &n.action_mean},
-           std::pair{"normalizer.action_std", &n.action_std},
-       }) {
-    RTDIFF_ASSIGN_OR_RETURN(*value, m.FloatVector(field));
-  }
-  if (spec.encoding.states == StateEncoding::kIncrements) {
-    RTDIFF_ASSIGN_OR_RETURN(n.delta_mean, m.FloatVector("normalizer.delta_mean"));
-    RTDIFF_ASSIGN_OR_RETURN(n.delta_std, m.FloatVector("normalizer.delta_std"));
-  }
-  for (auto [field, value] : {
-           std::pair{"normalizer.reward_mean", &n.reward_mean},
-           std::pair{"normalizer.reward_std", &n.reward_std},
-           std::pair{"normalizer.terminal_mean", &n.terminal_mean},
-           std::pair{"normalizer.terminal_std", &n.terminal_std},
-       }) {
-    RTDIFF_ASSIGN_OR_RETURN(*value, m.Float(field));
-  }
-
-  TrainSummary& s = out.summary;
-  for (auto [field, value] : {
-           std::pair{"training.steps_requested", &s.steps_requested},
-           std::pair{"training.steps_done", &s.steps_done},
-           std::pair{"training.batch", &s.batch},
-           std::pair{"training.windows", &s.windows},
-           std::pair{"training.episodes_used", &s.episodes_used},
-           std::pair{"training.episodes_skipped", &s.episodes_skipped},
-       }) {
-    RTDIFF_ASSIGN_OR_RETURN(*value, m.Int(field));
-  }
-  for (auto [field, value] : {
-           std::pair{"training.lr", &s.lr},
-           std::pair{"training.first_loss", &s.first_loss},
-           std::pair{"training.final_loss", &s.final_loss},
-           std::pair{"training.seconds", &s.seconds},
-       }) {
-    RTDIFF_ASSIGN_OR_RETURN(*value, m.Double(field, /*null_is_nan=*/true));
-  }
-  RTDIFF_ASSIGN_OR_RETURN(s.partial, m.Bool("training.partial"));
-  RTDIFF_ASSIGN_OR_RETURN(s.seed, m.Uint("training.seed"));
-
-  if (absl::Status valid = ValidateModelSpec(spec); !valid.ok()) {
-    return m.Error(std::string(valid.message()));
-  }
-  const WindowLayout& layout = spec.layout;
-  const std::string dims =
-      absl::StrCat("direction ", direction, ", horizon ", layout.horizon, ", obs_dim ",
-                   layout.obs_dim, " and action_dim ", layout.action_dim);
-  if (sample_dim != layout.sample_dim()) {
-    return m.Error(absl::StrCat("sample_dim ", sample_dim, " disagrees with ", dims,
-                                ", which give ", layout.sample_dim()));
-  }
-  if (cond_dim != layout.cond_dim()) {
-    return m.Error(absl::StrCat("cond_dim ", cond_dim, " disagrees with ", dims, ", which give ",
-                                layout.cond_dim()));
-  }
-  if (pool_obs_dim != layout.obs_dim) {
-    return m.Error(absl::StrCat("state_pool.obs_dim ", pool_obs_dim, " disagrees with obs_dim ",
-                                layout.obs_dim));
-  }
-  if (out.pool_rows < 0) return m.Error("state_pool.rows is negative");
-  if (absl::StatusOr<Normalizer> normalizer = Normalizer::FromStats(n, layout, spec.encoding);
-      !normalizer.ok()) {
-    return m.Error(std::string(normalizer.status().message()));
-  }
-  RTDIFF_ASSIGN_OR_RETURN(out.files, ParseFiles(m));
-  return out;
-}
-
-absl::Status VerifyFile(const fs::path& dir, const std::string& name, const FileEntry& entry) {
-  const std::string path = PathIn(dir, name);
-  std::error_code ec;
-  const fs::file_status status = fs::status(path, ec);
-  if (!fs::exists(status)) {
-    return absl::FailedPreconditionError(
-        absl::StrCat(path, ": missing (listed in ", kManifestFile, ")"));
-  }
-  if (!fs::is_regular_file(status)) {
-    return absl::FailedPreconditionError(absl::StrCat(path, ": not a regular file"));
-  }
-  const uintmax_t bytes = fs::file_size(path, ec);
-  if (ec) return IoError(path, "cannot read its size", ec.value());
-  if (static_cast<int64_t>(bytes) != entry.bytes) {
-    return absl::FailedPreconditionError(absl::StrCat(path, ": ", bytes, " bytes, manifest says ",
-                                                      entry.bytes, " (truncated or altered)"));
-  }
-  RTDIFF_ASSIGN_OR_RETURN(const std::string digest, Sha256OfFile(path));
-  if (digest != entry.sha256) {
-    return absl::FailedPreconditionError(absl::StrCat(path, ": sha256 mismatch: manifest says ",
-                                                      entry.sha256, ", file has ", digest));
-  }
-  return absl::OkStatus();
-}
-
-// Checks everything VerifyCheckpoint promises; fills *text and *manifest.
-absl::Status VerifyInto(const std::string& dir, std::string* text, Manifest* manifest) {
-  std::error_code ec;
-  if (!fs::is_directory(dir, ec)) {
-    if (fs::exists(dir, ec)) {
-      return absl::FailedPreconditionError(
-          absl::StrCat(dir, ": not a directory (a checkpoint is a directory)"));
-    }
-    return absl::NotFoundError(absl::StrCat(dir, ": checkpoint directory not found"));
-  }
-  const std::string manifest_path = PathIn(dir, kManifestFile);
-  if (!fs::exists(manifest_path, ec)) {
-    return absl::FailedPreconditionError(
-        absl::StrCat(manifest_path, ": missing (is this a checkpoint directory?)"));
-  }
-  RTDIFF_ASSIGN_OR_RETURN(*text, ReadFileBytes(manifest_path));
-  RTDIFF_ASSIGN_OR_RETURN(*manifest, ParseManifest(manifest_path, *text));
-  for (const auto& [name, entry] : manifest->files) {
-    RTDIFF_RETURN_IF_ERROR(VerifyFile(dir, name, entry));
-  }
-  const int64_t pool_bytes = StatePoolBytes(manifest->pool_rows, manifest->spec.layout.obs_dim);
-  if (manifest->files.at(kStatePoolFile).bytes != pool_bytes) {
-    return absl::FailedPreconditionError(
-        absl::StrCat(PathIn(dir, kStatePoolFile), ": ", manifest->files.at(kStatePoolFile).bytes,
-                     " bytes, but state_pool.rows ", manifest->pool_rows, " and obs_dim ",
-                     manifest->spec.layout.obs_dim, " in ", kManifestFile,
-                     " give rows·(4·obs_dim+1) = ", pool_bytes));
-  }
-  return absl::OkStatus();
-}
-
-// Reads a verified file again and checks that the bytes read are the ones verified.
-absl::StatusOr<std::string> ReadVerified(const std::string& dir, const std::string& name,
-                                         const Manifest& manifest) {
-  const std::string path = PathIn(dir, name);
-  RTDIFF_ASSIGN_OR_RETURN(std::string bytes, ReadFileBytes(path));
-  const std::string digest = Sha256Hex(bytes.data(), bytes.size());
-  if (digest != manifest.files.at(name).sha256) {
-    return absl::FailedPreconditionError(absl::StrCat(path, ": sha256 mismatch: manifest says ",
-                                                      manifest.files.at(name).sha256, ", file has ",
-                                                      digest, " (changed while loading)"));
-  }
-  return bytes;
-}
 
 // ---------------------------------------------------------------------------------------------
 // Saving.
 
-// "dir/" and "dir" name the same directory; fs::path("dir/").filename() is empty.
 fs::path WithoutTrailingSeparator(const std::string& dir) {
   fs::path p = fs::path(dir).lexically_normal();
   if (p.filename().empty() && p.has_parent_path()) p = p.parent_path();
@@ -697,17 +87,18 @@ absl::Status WriteContents(const fs::path& temp, const DiffusionModel& model,
     RTDIFF_RETURN_IF_ERROR(WriteFileDurably(PathIn(temp, extra.name), extra.contents));
     names.push_back(extra.name);
   }
-  std::map<std::string, FileEntry> files;
+  std::map<std::string, CheckpointFileEntry> files;
   for (const std::string& name : names) {
     const std::string path = PathIn(temp, name);
-    FileEntry& entry = files[name];
+    CheckpointFileEntry& entry = files[name];
     RTDIFF_ASSIGN_OR_RETURN(entry.sha256, Sha256OfFile(path));
     std::error_code ec;
     entry.bytes = static_cast<int64_t>(fs::file_size(path, ec));
     if (ec) return IoError(path, "cannot read its size", ec.value());
   }
-  const nlohmann::ordered_json manifest = BuildManifest(model, summary, pool.states.rows, files);
-  RTDIFF_RETURN_IF_ERROR(WriteFileDurably(PathIn(temp, kManifestFile), manifest.dump(2) + "\n"));
+  RTDIFF_RETURN_IF_ERROR(WriteFileDurably(
+      PathIn(temp, kManifestFile), ManifestText(model.spec(), model.normalizer().stats(), summary,
+                                                pool.states.rows, files)));
   return SyncPath(temp.string(), /*directory=*/true);
 }
 
@@ -739,16 +130,6 @@ absl::Status Install(const fs::path& temp, const fs::path& target, bool replace)
 }
 
 }  // namespace
-
-StatePool BuildStatePool(const Dataset& dataset) {
-  StatePool pool;
-  pool.states = dataset.observations;
-  pool.terminal.resize(static_cast<size_t>(dataset.size()), 0);
-  for (size_t i = 0; i < pool.terminal.size() && i < dataset.terminals.size(); ++i) {
-    pool.terminal[i] = dataset.terminals[i] != 0 ? 1 : 0;
-  }
-  return pool;
-}
 
 absl::Status SaveCheckpoint(const std::string& dir, const DiffusionModel& model,
                             const TrainSummary& summary, const StatePool& pool, bool overwrite,
@@ -809,17 +190,10 @@ absl::Status SaveCheckpoint(const std::string& dir, const DiffusionModel& model,
   return status;
 }
 
-absl::StatusOr<std::string> VerifyCheckpoint(const std::string& dir) {
-  std::string text;
-  Manifest manifest;
-  RTDIFF_RETURN_IF_ERROR(VerifyInto(dir, &text, &manifest));
-  return text;
-}
-
 absl::StatusOr<Checkpoint> LoadCheckpoint(const std::string& dir) {
   Checkpoint out;
-  Manifest manifest;
-  RTDIFF_RETURN_IF_ERROR(VerifyInto(dir, &out.manifest_json, &manifest));
+  RTDIFF_ASSIGN_OR_RETURN(const CheckpointManifest manifest, VerifyCheckpointManifest(dir));
+  out.manifest_json = manifest.text;
   out.dir = dir;
 
   absl::StatusOr<std::unique_ptr<DiffusionModel>> model =
@@ -832,11 +206,11 @@ absl::StatusOr<Checkpoint> LoadCheckpoint(const std::string& dir) {
   RTDIFF_RETURN_IF_ERROR(out.model->LoadWeights(PathIn(dir, kWeightsFile)));
 
   RTDIFF_ASSIGN_OR_RETURN(const std::string pool_bytes,
-                          ReadVerified(dir, kStatePoolFile, manifest));
+                          ReadVerifiedFile(dir, kStatePoolFile, manifest));
   RTDIFF_ASSIGN_OR_RETURN(
       out.pool, DecodeStatePool(PathIn(dir, kStatePoolFile), pool_bytes, manifest.pool_rows,
                                 manifest.spec.layout.obs_dim));
-  RTDIFF_ASSIGN_OR_RETURN(const std::string log_text, ReadVerified(dir, kLossLogFile, manifest));
+  RTDIFF_ASSIGN_OR_RETURN(const std::string log_text, ReadVerifiedFile(dir, kLossLogFile, manifest));
   out.summary = manifest.summary;
   RTDIFF_ASSIGN_OR_RETURN(out.summary.loss_log, DecodeLossLog(PathIn(dir, kLossLogFile), log_text));
   for (const auto& [name, entry] : manifest.files) {

@@ -1,8 +1,8 @@
 // Checkpoint: a trained model on disk (design §3.1) — a directory holding
 //
 //   manifest.json   schema version, env name, dims, direction, horizon, window encoding, network
-//                   and EDM settings, normaliser statistics, the training summary, the state pool's shape, and the
-//                   sha256 and size of every other file (the `files` map)
+//                   and EDM settings, normaliser statistics, the training summary, the state
+//                   pool's shape, and the sha256 and size of every other file (the `files` map)
 //   weights.pt      the denoiser's EMA weights (DiffusionModel::SaveWeights)
 //   state_pool.bin  the dataset states that seed synthesis: float32 little-endian [rows, obs_dim]
 //                   row-major, then one uint8 terminal flag (0/1) per row
@@ -15,6 +15,9 @@
 // "network.width"), an unknown schema_version, a listed file that is missing, truncated or altered
 // (size, then sha256), and dims that disagree (manifest fields with each other, the state pool's
 // size, the weights' tensor shapes). All of those are FAILED_PRECONDITION.
+//
+// The torch-free part — the manifest, its verification and the file encodings — is
+// checkpoint_manifest.h; this file adds the model: saving its weights and loading them back.
 //
 // Thread-safety: the functions are reentrant; concurrent loads of one directory are safe.
 // Concurrent saves to the same `dir` are not coordinated (one of them wins or fails cleanly). A
@@ -29,33 +32,11 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "common/dataset.h"
+#include "common/checkpoint_manifest.h"
 #include "common/diffusion_model.h"
-#include "common/trainer.h"
+#include "common/train_summary.h"
 
 namespace rtdiff {
-
-// Schema 2 records the window encoding ("encoding": states, reward_weight) and, for increments,
-// the increment statistics (normalizer.delta_mean / delta_std). Schema-1 checkpoints still load,
-// as `absolute` with reward weight 1 (kLegacyWindowEncoding), which is what they were.
-inline constexpr int kCheckpointSchemaVersion = 2;
-inline constexpr int kOldestCheckpointSchemaVersion = 1;
-inline constexpr char kCheckpointFormat[] = "rtdiff-checkpoint";
-inline constexpr char kManifestFile[] = "manifest.json";
-inline constexpr char kWeightsFile[] = "weights.pt";
-inline constexpr char kStatePoolFile[] = "state_pool.bin";
-inline constexpr char kLossLogFile[] = "loss_log.csv";
-
-// The dataset states synthesis starts from: one raw observation per row and whether that row was
-// a terminal state in the dataset (design §1.2: only then may the first emitted transition be
-// terminal).
-struct StatePool {
-  FloatMatrix states;             // [P, obs_dim]
-  std::vector<uint8_t> terminal;  // [P], 0 or 1
-};
-
-// Every row of `dataset`: its observation and its `terminals` flag (timeouts are not terminals).
-StatePool BuildStatePool(const Dataset& dataset);
 
 // A further file stored in a checkpoint and covered by its digests (e.g. the OOD detector).
 struct CheckpointExtraFile {
@@ -93,13 +74,6 @@ struct Checkpoint {
 // the top of this file; the bytes read for the pool and the loss log are digested again, so a file
 // changed between verification and reading is refused too.
 [[nodiscard]] absl::StatusOr<Checkpoint> LoadCheckpoint(const std::string& dir);
-
-// Checks the manifest (schema, fields, consistency of the dims, normaliser statistics), and the
-// size and sha256 of every listed file, without building the model or loading the weights (each
-// file is read once, to digest it): for inspection and for a service verifying a fetched
-// checkpoint. Weight shapes are checked only by LoadCheckpoint. Returns the manifest text as
-// stored.
-[[nodiscard]] absl::StatusOr<std::string> VerifyCheckpoint(const std::string& dir);
 
 }  // namespace rtdiff
 

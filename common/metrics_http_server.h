@@ -1,7 +1,7 @@
 // MetricsHttpServer: a minimal HTTP/1.x server answering `GET /metrics` (and HEAD) with a text body
 // rendered on demand (the Prometheus text format), on one background thread; another path gets
-// 404, another method 405, a malformed request line 400. Used by rtdiff-coordinator and
-// rtdiff-worker.
+// 404, another method 405, a malformed request line 400. Used by rtdiff-worker (the
+// coordinator, which does not load LibTorch, serves its metrics with prometheus::Exposer).
 //
 // Why not prometheus::Exposer: its civetweb threads are created with a fixed 100 KiB stack, and
 // in a process that loads LibTorch the static TLS alone (OpenBLAS ~60 KiB, glog ~30 KiB, torch

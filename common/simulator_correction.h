@@ -13,7 +13,7 @@
 
 #include "absl/status/status.h"
 #include "common/env_registry.h"
-#include "common/synthesizer.h"
+#include "common/transition_batch.h"
 
 namespace rtdiff {
 

@@ -67,7 +67,7 @@
 #include "common/dataset.h"
 #include "common/env_registry.h"
 #include "common/ood_detector.h"
-#include "common/synthesizer.h"
+#include "common/transition_batch.h"
 
 namespace rtdiff {
 

@@ -15,19 +15,6 @@ namespace {
 
 constexpr int64_t kMaxBarrenJobs = 100;
 
-// Appends one transition to `batch`.
-// A batch of `n` transitions, every array sized (filled in by SetTransition).
-TransitionBatch SizedBatch(int64_t ds, int64_t da, int64_t n) {
-  TransitionBatch b;
-  b.observations = FloatMatrix(n, ds);
-  b.actions = FloatMatrix(n, da);
-  b.next_observations = FloatMatrix(n, ds);
-  b.rewards.resize(static_cast<size_t>(n));
-  b.terminals.resize(static_cast<size_t>(n));
-  b.timeouts.resize(static_cast<size_t>(n));
-  return b;
-}
-
 // Row r of `batch`; the timeout marks the last transition of a trajectory that does not end in a
 // terminal state.
 void SetTransition(TransitionBatch& batch, int64_t r, const float* obs, const float* action,
@@ -41,98 +28,7 @@ void SetTransition(TransitionBatch& batch, int64_t r, const float* obs, const fl
   batch.timeouts[r] = last && !terminal ? 1 : 0;
 }
 
-TransitionBatch EmptyBatch(int64_t ds, int64_t da) {
-  TransitionBatch b;
-  b.observations = FloatMatrix(0, ds);
-  b.actions = FloatMatrix(0, da);
-  b.next_observations = FloatMatrix(0, ds);
-  return b;
-}
-
 }  // namespace
-
-absl::StatusOr<RewardSource> ParseRewardSource(const std::string& name) {
-  if (name == "model") return RewardSource::kModel;
-  if (name == "env") return RewardSource::kEnv;
-  return absl::InvalidArgumentError(
-      absl::StrCat("unknown reward source '", name, "'; valid: model, env"));
-}
-
-std::string RewardSourceName(RewardSource source) {
-  return source == RewardSource::kModel ? "model" : "env";
-}
-
-absl::Status ValidateSynthesisOptions(const SynthesisOptions& o) {
-  if (o.sampling_steps < 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("steps must be >= 1 (or 0 for the checkpoint's default), got ",
-                     o.sampling_steps));
-  }
-  if (!(o.dis_m > 0)) {
-    return absl::InvalidArgumentError(absl::StrCat("dis_m must be > 0, got ", o.dis_m));
-  }
-  if (o.noises_per_state < 1) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("noises_per_state must be >= 1, got ", o.noises_per_state));
-  }
-  if (o.states_per_job < 1) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("states_per_job must be >= 1, got ", o.states_per_job));
-  }
-  return absl::OkStatus();
-}
-
-void TransitionBatch::Append(const TransitionBatch& other, int64_t max_transitions) {
-  // Sized once, then each trajectory's rows (contiguous in `other`) copied as blocks.
-  int64_t added = 0;
-  size_t kept_trajectories = 0;
-  for (const TrajectoryRecord& t : other.trajectories) {
-    if (added >= max_transitions) break;  // full: the rest of `other` is dropped
-    added += std::min(t.length, max_transitions - added);
-    ++kept_trajectories;
-  }
-  const int64_t ds = observations.cols, da = actions.cols, base = size();
-  observations.rows = actions.rows = next_observations.rows = base + added;
-  observations.data.resize(static_cast<size_t>((base + added) * ds));
-  actions.data.resize(static_cast<size_t>((base + added) * da));
-  next_observations.data.resize(static_cast<size_t>((base + added) * ds));
-  rewards.resize(static_cast<size_t>(base + added));
-  terminals.resize(static_cast<size_t>(base + added));
-  timeouts.resize(static_cast<size_t>(base + added));
-  trajectories.reserve(trajectories.size() + kept_trajectories);
-  int64_t at = base, budget = max_transitions;
-  for (size_t i = 0; i < kept_trajectories; ++i) {
-    const TrajectoryRecord& t = other.trajectories[i];
-    TrajectoryRecord record = t;
-    record.first_transition = at;
-    record.length = std::min(t.length, budget);
-    const int64_t src = t.first_transition, n = record.length;
-    if (n > 0) {
-      std::memcpy(observations.row(at), other.observations.row(src), sizeof(float) * n * ds);
-      if (da > 0) std::memcpy(actions.row(at), other.actions.row(src), sizeof(float) * n * da);
-      std::memcpy(next_observations.row(at), other.next_observations.row(src),
-                  sizeof(float) * n * ds);
-      std::copy_n(other.rewards.begin() + src, n, rewards.begin() + at);
-      std::copy_n(other.terminals.begin() + src, n, terminals.begin() + at);
-      std::fill_n(timeouts.begin() + at, n, uint8_t{0});
-      if (terminals[at + n - 1] == 0) timeouts[at + n - 1] = 1;  // the (possibly new) last one
-    }
-    at += n;
-    budget -= n;
-    trajectories.push_back(record);
-  }
-}
-
-Dataset TransitionBatch::ToDataset() const {
-  Dataset d;
-  d.observations = observations;
-  d.actions = actions;
-  d.next_observations = next_observations;
-  d.rewards = rewards;
-  d.terminals = terminals;
-  d.timeouts = timeouts;
-  return d;
-}
 
 absl::StatusOr<std::unique_ptr<Synthesizer>> Synthesizer::Create(
     std::shared_ptr<const DiffusionModel> model, std::shared_ptr<const OodDetector> detector,
@@ -247,7 +143,7 @@ absl::StatusOr<TransitionBatch> Synthesizer::RunJobFromStates(
       total += rec.length;
       records.push_back(rec);
     }
-    TransitionBatch batch = SizedBatch(ds, da, total);
+    TransitionBatch batch = TransitionBatch::Sized(ds, da, total);
     for (int64_t r = 0; r < rows; ++r) {
       const TrajectoryRecord& rec = records[static_cast<size_t>(r)];
       if (rec.length == 1) {
@@ -287,7 +183,7 @@ absl::StatusOr<TransitionBatch> Synthesizer::RunJobFromStates(
     total += rec.length;
     records.push_back(rec);
   }
-  TransitionBatch batch = SizedBatch(ds, da, total);
+  TransitionBatch batch = TransitionBatch::Sized(ds, da, total);
   for (int64_t r = 0; r < rows; ++r) {
     const TrajectoryRecord& rec = records[static_cast<size_t>(r)];
     const bool s0_terminal = terminal[r / n] != 0;
@@ -322,7 +218,7 @@ absl::StatusOr<TransitionBatch> Synthesizer::Synthesize(
         absl::StrCat("num_transitions must be > 0, got ", num_transitions));
   }
   const WindowLayout& layout = model_->spec().layout;
-  TransitionBatch out = EmptyBatch(layout.obs_dim, layout.action_dim);
+  TransitionBatch out = TransitionBatch::Empty(layout.obs_dim, layout.action_dim);
   int64_t barren = 0;
   for (int64_t job = 0; out.size() < num_transitions; ++job) {
     RTDIFF_ASSIGN_OR_RETURN(TransitionBatch batch, RunJob(request_seed, job, cancel));

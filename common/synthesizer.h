@@ -34,61 +34,11 @@
 #include "common/dataset.h"
 #include "common/diffusion_model.h"
 #include "common/env_reward.h"
+#include "common/synthesis_options.h"
+#include "common/transition_batch.h"
 #include "common/ood_detector.h"
 
 namespace rtdiff {
-
-// The checkpoint file holding the OOD detector (OodDetector::Serialize()).
-inline constexpr char kOodDetectorFile[] = "ood_detector.bin";
-
-// Where a synthetic transition's reward comes from.
-enum class RewardSource {
-  kModel,  // the reward channel the model generated (the paper's way)
-  kEnv,    // the environment's reward function for s, as the dataset's rows are labelled
-};
-// "model", "env"; anything else is INVALID_ARGUMENT listing those.
-[[nodiscard]] absl::StatusOr<RewardSource> ParseRewardSource(const std::string& name);
-std::string RewardSourceName(RewardSource source);
-
-struct SynthesisOptions {
-  int64_t sampling_steps = 0;     // Heun steps; 0 = the checkpoint's default (128)
-  bool ood_truncation = true;     // cut trajectories where they leave the data
-  double dis_m = 1.5;             // the cut threshold on d(s)
-  bool noise_control = true;      // spread the n noises of each s0 apart (initial and churn)
-  int64_t noises_per_state = 8;   // n
-  int64_t states_per_job = 32;    // K: a job samples K·n windows in one batch
-  RewardSource rewards = RewardSource::kModel;
-};
-
-// INVALID_ARGUMENT naming the field when an option is out of range.
-[[nodiscard]] absl::Status ValidateSynthesisOptions(const SynthesisOptions& options);
-
-// Where one trajectory came from and how long it is.
-struct TrajectoryRecord {
-  int64_t job = 0;
-  uint64_t job_seed = 0;
-  int64_t state_index = 0;  // which of the job's K initial states (0..K−1)
-  int64_t noise_index = 0;  // 0..n−1
-  int64_t length = 0;       // transitions kept (after truncation and the exact-N cut)
-  int64_t first_transition = 0;  // offset of its first transition in the batch
-  float cut_distance = -1;  // d of the first state past dis_M, or −1 when nothing was cut
-};
-
-// Transitions in D4RL form plus their trajectories.
-struct TransitionBatch {
-  FloatMatrix observations, actions, next_observations;
-  std::vector<float> rewards;
-  std::vector<uint8_t> terminals, timeouts;
-  std::vector<TrajectoryRecord> trajectories;
-
-  int64_t size() const { return observations.rows; }
-  // Appends `other`'s trajectories in order until `max_transitions` transitions were added: the
-  // last one may be cut short (its length says how many were kept, its last kept transition
-  // carries the timeout mark) and the trajectories after it are dropped.
-  void Append(const TransitionBatch& other, int64_t max_transitions);
-  // The transitions as a Dataset (timeouts mark trajectory ends).
-  Dataset ToDataset() const;
-};
 
 class Synthesizer {
  public:

@@ -10,7 +10,7 @@
 #include <string>
 
 #include "absl/status/statusor.h"
-#include "common/synthesizer.h"
+#include "common/transition_batch.h"
 
 namespace rtdiff {
 

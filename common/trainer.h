@@ -18,6 +18,7 @@
 #include "common/dataset.h"
 #include "common/diffusion_config.h"
 #include "common/diffusion_model.h"
+#include "common/train_summary.h"
 #include "common/trajectory_windows.h"
 
 namespace rtdiff {
@@ -44,28 +45,6 @@ struct TrainOptions {
   int64_t progress_every = 10;
   // When it becomes true, training stops after the current step; the result is marked partial.
   const std::atomic<bool>* stop = nullptr;
-};
-
-struct LossRecord {
-  int64_t step = 0;   // last step of the interval
-  double loss = 0;    // mean training loss over the interval
-  double lr = 0;      // learning rate at that step
-};
-
-struct TrainSummary {
-  int64_t steps_requested = 0;
-  int64_t steps_done = 0;
-  bool partial = false;  // stopped before steps_requested
-  int64_t batch = 0;
-  double lr = 0;
-  uint64_t seed = 0;
-  int64_t windows = 0;
-  int64_t episodes_used = 0;
-  int64_t episodes_skipped = 0;  // shorter than horizon + 1
-  double first_loss = 0;         // mean over the first logging interval
-  double final_loss = 0;         // mean over the last logging interval
-  double seconds = 0;
-  std::vector<LossRecord> loss_log;
 };
 
 struct TrainedModel {

@@ -9,9 +9,9 @@ rtdiff_cc_library(NAME rtdiff_server
   SRCS model_repository.cc job_scheduler.cc worker_registry.cc synthesis_request.cc
        synthesis_service.cc worker_gateway.cc metrics.cc
        listen_address.cc coordinator.cc
-  PUBLIC_DEPS rtdiff_wire rtdiff_checkpoint rtdiff_proto gRPC::grpc++ absl::status
+  PUBLIC_DEPS rtdiff_wire rtdiff_checkpoint_manifest rtdiff_proto gRPC::grpc++ absl::status
               absl::statusor absl::synchronization absl::time
-  DEPS rtdiff_synthesis rtdiff_metrics_http prometheus-cpp::core spdlog::spdlog
+  DEPS rtdiff_env_spec rtdiff_synthesis_options prometheus-cpp::core prometheus-cpp::pull spdlog::spdlog
        gRPC::grpc++_reflection nlohmann_json::nlohmann_json absl::strings absl::str_format)
 target_compile_definitions(rtdiff_server PRIVATE RTDIFF_VERSION="${PROJECT_VERSION}")
 

@@ -214,6 +214,7 @@ absl::StatusOr<std::unique_ptr<Coordinator>> Coordinator::Start(const Coordinato
 int Coordinator::port() const { return impl_->port; }
 int Coordinator::metrics_port() const { return impl_->metrics_port; }
 bool Coordinator::serving() const { return impl_->serving.serving(); }
+std::string Coordinator::MetricsText() const { return impl_->metrics.Scrape(); }
 
 void Coordinator::Shutdown(absl::Duration grace) {
   Impl* d = impl_.get();

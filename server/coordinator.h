@@ -49,6 +49,8 @@ class Coordinator {
   int metrics_port() const;
   // Whether health reports SERVING.
   bool serving() const;
+  // The metrics in the Prometheus text format: what `GET /metrics` serves, also when not served.
+  std::string MetricsText() const;
 
   // NOT_SERVING, fails active requests and closes worker streams with UNAVAILABLE, then shuts the
   // server down, cancelling calls still running after `grace`. Idempotent.

@@ -52,7 +52,8 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
-#include "common/synthesizer.h"
+#include "common/synthesis_options.h"
+#include "common/transition_batch.h"
 #include "rtdiff/v1/worker.pb.h"
 #include "server/metrics.h"
 

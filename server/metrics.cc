@@ -1,19 +1,22 @@
 #include "server/metrics.h"
 
 #include <prometheus/counter.h>
+#include <prometheus/exposer.h>
 #include <prometheus/gauge.h>
 #include <prometheus/histogram.h>
 #include <prometheus/registry.h>
 #include <prometheus/text_serializer.h>
 
+#include <exception>
+
 #include "absl/strings/str_cat.h"
-#include "common/metrics_http_server.h"
+#include "server/listen_address.h"
 
 namespace rtdiff::server {
 
 struct CoordinatorMetrics::Impl {
   std::shared_ptr<prometheus::Registry> registry = std::make_shared<prometheus::Registry>();
-  std::unique_ptr<MetricsHttpServer> http;  // declared after the registry: stops first
+  std::unique_ptr<prometheus::Exposer> http;  // declared after the registry: stops first
 
   prometheus::Family<prometheus::Counter>& requests =
       prometheus::BuildCounter()
@@ -80,11 +83,26 @@ CoordinatorMetrics::~CoordinatorMetrics() = default;
 
 absl::StatusOr<int> CoordinatorMetrics::Expose(const std::string& host_port) {
   if (impl_->http != nullptr) return absl::FailedPreconditionError("metrics already exposed");
-  absl::StatusOr<std::unique_ptr<MetricsHttpServer>> http =
-      MetricsHttpServer::Start(host_port, [this] { return Scrape(); });
-  if (!http.ok()) return http.status();
-  impl_->http = *std::move(http);
-  return impl_->http->port();
+  absl::StatusOr<ListenAddress> address = ParseListenAddress(host_port, "metrics_listen");
+  if (!address.ok()) return address.status();
+  try {
+    // civetweb takes "HOST:PORT" as written; port 0 binds a free port, reported below.
+    auto exposer = std::make_unique<prometheus::Exposer>(host_port, /*num_threads=*/2);
+    exposer->RegisterCollectable(impl_->registry);
+    const std::vector<int> ports = exposer->GetListeningPorts();
+    if (ports.size() != 1) {
+      return absl::InternalError(absl::StrCat("metrics on ", host_port, ": ", ports.size(),
+                                              " listening ports, expected 1"));
+    }
+    impl_->http = std::move(exposer);
+    return ports[0];
+  } catch (const std::exception& e) {
+    // Debian's civetweb is built without IPv6, so a bracketed host fails here too.
+    return absl::UnavailableError(absl::StrCat(
+        "cannot serve metrics on ", host_port,
+        " (in use, not a local address, or IPv6, which this prometheus-cpp build lacks): ",
+        e.what()));
+  }
 }
 
 void CoordinatorMetrics::RequestFinished(absl::StatusCode code, double seconds) {

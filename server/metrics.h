@@ -16,8 +16,8 @@
 //   rtdiff_sampler_steps_total            Heun steps reported by completed jobs
 //
 // Metrics are always collected (a prometheus-cpp registry); Expose() additionally serves them as
-// Prometheus text on `GET /metrics` (MetricsHttpServer: prometheus::Exposer cannot start its
-// threads in a process that links LibTorch, see common/metrics_http_server.h).
+// Prometheus text on `GET /metrics` with prometheus-cpp's Exposer (two civetweb threads; the
+// coordinator does not load LibTorch, whose static TLS does not fit civetweb's thread stacks).
 //
 // Thread-safety: every method may be called concurrently (prometheus-cpp metrics are atomic).
 #ifndef RTDIFF_SERVER_METRICS_H_
@@ -41,8 +41,9 @@ class CoordinatorMetrics {
   CoordinatorMetrics(const CoordinatorMetrics&) = delete;
   CoordinatorMetrics& operator=(const CoordinatorMetrics&) = delete;
 
-  // Serves `GET /metrics` on `host_port` ("HOST:PORT"; port 0 picks a free one). Returns the
-  // bound port; UNAVAILABLE naming the address when it cannot listen (e.g. the port is in use).
+  // Serves `GET /metrics` on `host_port` ("HOST:PORT" with an IPv4 address or a name; port 0
+  // picks a free one). Returns the bound port; INVALID_ARGUMENT for a malformed address,
+  // UNAVAILABLE naming the address when it cannot listen (in use, IPv6).
   // At most one call.
   [[nodiscard]] absl::StatusOr<int> Expose(const std::string& host_port);
 

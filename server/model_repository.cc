@@ -10,9 +10,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
-#include "common/checkpoint.h"
+#include "common/checkpoint_manifest.h"
 #include "common/sha256.h"
-#include "common/synthesizer.h"
 
 namespace rtdiff::server {
 namespace {

@@ -4,7 +4,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "client/wire_format.h"
-#include "common/synthesizer.h"
+#include "common/env_reward.h"
+#include "common/synthesis_options.h"
 
 namespace rtdiff::server {
 namespace {

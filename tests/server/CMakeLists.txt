@@ -12,3 +12,9 @@ rtdiff_cc_test(NAME synthesis_request_test SRCS synthesis_request_test.cc DEPS r
 rtdiff_cc_test(NAME listen_address_test SRCS listen_address_test.cc DEPS rtdiff_server)
 rtdiff_cc_test(NAME coordinator_test SRCS coordinator_test.cc
   DEPS rtdiff_server rtdiff_server_testing rtdiff_test_support TIMEOUT 300)
+
+# The coordinator's dynamic section has no LibTorch, HDF5 or MuJoCo (it links the torch-free
+# manifest, options and batch layers only).
+add_test(NAME CoordinatorLinksNoTorch
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/coordinator_links_no_torch.sh $<TARGET_FILE:rtdiff-coordinator>)
+set_tests_properties(CoordinatorLinksNoTorch PROPERTIES LABELS fast)

@@ -175,7 +175,9 @@ class CoordinatorTest : public ::testing::Test {
     CoordinatorOptions options;
     options.listen = "127.0.0.1:0";
     options.model_repo = repo_;
-    options.metrics_listen = "127.0.0.1:0";
+    // This process loads LibTorch (the fake workers run a real Synthesizer), so prometheus-cpp's
+    // Exposer cannot start here; the metrics are read directly and served over HTTP in the e2e
+    // test, by the real rtdiff-coordinator process.
     options.heartbeat_ms = heartbeat_ms;
     auto coordinator = Coordinator::Start(options);
     ASSERT_TRUE(coordinator.ok()) << coordinator.status();
@@ -443,17 +445,15 @@ TEST_F(CoordinatorTest, StreamEqualsLocalSynthesisEvenWhenAWorkerDiesMidJob) {
   EXPECT_EQ(stream.summary->model(), "maze@1");
   EXPECT_EQ(stream.summary->trajectories(), static_cast<int64_t>(local->trajectories.size()));
 
-  const std::string metrics = HttpGet(coordinator_->metrics_port(), "/metrics");
-  EXPECT_NE(metrics.find("200 OK"), std::string::npos) << metrics;
+  const std::string metrics = coordinator_->MetricsText();
   // The request is counted when the coordinator's side of the call is done, a moment after the
   // client saw its end.
   EXPECT_TRUE(WaitFor([&] {
-    return HttpGet(coordinator_->metrics_port(), "/metrics")
+    return coordinator_->MetricsText()
                .find("rtdiff_requests_total{status=\"OK\"} 1") != std::string::npos;
   })) << metrics;
   EXPECT_NE(metrics.find("rtdiff_transitions_total 50"), std::string::npos) << metrics;
   EXPECT_NE(metrics.find("rtdiff_workers_connected 1"), std::string::npos) << metrics;
-  EXPECT_NE(HttpGet(coordinator_->metrics_port(), "/other").find("404"), std::string::npos);
 }
 
 TEST_F(CoordinatorTest, ClientCancelAndDeadlineCancelTheJobsOnTheWorker) {
@@ -482,10 +482,10 @@ TEST_F(CoordinatorTest, ClientCancelAndDeadlineCancelTheJobsOnTheWorker) {
   EXPECT_TRUE(WaitFor([&] { return worker.cancel_received(second_job); })) << second_job;
   EXPECT_NE(second_job, first_job);
   EXPECT_TRUE(WaitFor([&] {
-    return HttpGet(coordinator_->metrics_port(), "/metrics")
+    return coordinator_->MetricsText()
                .find("rtdiff_requests_total{status=\"DEADLINE_EXCEEDED\"} 1") != std::string::npos;
   }));
-  EXPECT_NE(HttpGet(coordinator_->metrics_port(), "/metrics")
+  EXPECT_NE(coordinator_->MetricsText()
                 .find("rtdiff_requests_total{status=\"CANCELLED\"} 1"),
             std::string::npos);
 }
