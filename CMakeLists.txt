@@ -32,16 +32,22 @@ find_package(Threads REQUIRED)
 find_package(Torch REQUIRED)
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
+find_package(OpenSSL REQUIRED)
+find_package(prometheus-cpp CONFIG REQUIRED)
+if(RTDIFF_BUILD_TESTS)
+  find_package(GTest REQUIRED)
+endif()
 
+# Lowest layer first (docs/architecture.md); scripts/check_layers.py keeps includes in this order.
 add_subdirectory(proto)
 add_subdirectory(common)
-add_subdirectory(bench)
-add_subdirectory(client)
+add_subdirectory(client)      # client/lib, client/rl
+add_subdirectory(bench)       # measurement tools on the engine and the client library
+add_subdirectory(client/cli)  # the `rtdiff` command line, on top of all of it
 add_subdirectory(server)
 add_subdirectory(worker)
 
 if(RTDIFF_BUILD_TESTS)
-  find_package(GTest REQUIRED)
   include(GoogleTest)
   enable_testing()
   add_subdirectory(tests)

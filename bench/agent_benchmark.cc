@@ -5,11 +5,11 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
-#include "client/offline_agent.h"
-#include "client/replay_buffer.h"
-#include "common/compute_threads.h"
-#include "common/heap_tuning.h"
-#include "common/status_macros.h"
+#include "client/rl/offline_agent.h"
+#include "client/rl/replay_buffer.h"
+#include "common/runtime/compute_threads.h"
+#include "common/base/heap_tuning.h"
+#include "common/base/status_macros.h"
 
 namespace rtdiff {
 namespace {

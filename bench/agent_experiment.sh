@@ -32,7 +32,10 @@
 #   RTDIFF_EXP_EVAL_EPISODES   50       episodes per evaluation (the final one included)
 #   RTDIFF_EXP_SEEDS           "0 1 2"
 #   RTDIFF_EXP_ALGOS           "td3bc iql"
-#   RTDIFF_EXP_PARALLEL        2        runs at once (one compute thread each)
+#   RTDIFF_EXP_PARALLEL        2        RL runs, syntheses and analyses at once (one thread each)
+#   RTDIFF_EXP_TRAIN_PARALLEL  1        diffusion trainings at once: two W512 D4 trainings side by
+#                                       side ran at 11.9 steps/s each, one alone at 29.5, so
+#                                       serial is 1.2x faster in total (memory bandwidth)
 #   RTDIFF_EXP_TABLE_ONLY      1 = only rebuild the tables from what exists
 set -euo pipefail
 BUILD_DIR="${1:-build}"
@@ -50,6 +53,7 @@ EVAL_EPISODES="${RTDIFF_EXP_EVAL_EPISODES:-50}"
 SEEDS="${RTDIFF_EXP_SEEDS:-0 1 2}"
 ALGOS="${RTDIFF_EXP_ALGOS:-td3bc iql}"
 PARALLEL="${RTDIFF_EXP_PARALLEL:-2}"
+TRAIN_PARALLEL="${RTDIFF_EXP_TRAIN_PARALLEL:-1}"
 CONDITIONS="${RTDIFF_EXP_CONDITIONS:-none transition forward forward+det rtdiff rtdiff-sim}"
 TABLE_ONLY="${RTDIFF_EXP_TABLE_ONLY:-0}"
 RTDIFF="$(cd "$BUILD_DIR" && pwd)/bin/rtdiff"
@@ -82,9 +86,9 @@ cond_file() {
   echo "$OUT/$env/synthetic-$cond.hdf5"
 }
 
-# Runs the commands in file $1, $PARALLEL at a time; fails if any fails.
+# Runs the commands in file $1, ${2:-$PARALLEL} at a time; fails if any fails.
 run_parallel() {
-  xargs -P "$PARALLEL" -d '\n' -I{} bash -c '{}' < "$1"
+  xargs -P "${2:-$PARALLEL}" -d '\n' -I{} bash -c '{}' < "$1"
 }
 phase() {  # phase NAME START_EPOCH
   echo "$1 $(( $(date +%s) - $2 ))" >> "$OUT/phases.txt"
@@ -113,7 +117,7 @@ for env in $ENVS; do
     echo "\"$RTDIFF\" train --data \"$OUT/$env/data.hdf5\" --out \"$dir\" --overwrite --direction $model --horizon $horizon --width $WIDTH --depth $DEPTH --steps $DIFFUSION_STEPS --batch 256 --seed 0 --threads 1 > \"$OUT/$env/train-$model.log\" 2>&1" >> "$OUT/train.cmds"
   done
 done
-run_parallel "$OUT/train.cmds"
+run_parallel "$OUT/train.cmds" "$TRAIN_PARALLEL"
 phase diffusion_training "$t0"
 
 t0=$(date +%s)

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Reproduces docs/illustrative.md: on the 2-D danger-strip task (common/danger_strip_env.h), trains
+# Reproduces docs/illustrative.md: on the 2-D danger-strip task (common/env/danger_strip_env.h), trains
 # a forward and a reverse model of the same size and budget on the gapped detour dataset,
 # synthesizes the same number of transitions from each with the OOD detector off and on, prints
 # their transition types (In2Out, …) and danger-strip / gap entries, and draws the trajectories

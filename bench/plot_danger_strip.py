@@ -5,7 +5,7 @@ Run by bench/illustrative_danger_strip.sh with Debian's /usr/bin/python3 (python
 python3-h5py). One column per direction, one row per detector setting; each panel shows the arena
 (danger strip, goal, start region, the uncovered gap), the dataset's states, and a fixed random
 sample of synthesized trajectories drawn as arrows coloured by transition type (from
-`rtdiff illustrate in2out --csv`). The geometry constants mirror common/danger_strip_env.h.
+`rtdiff illustrate in2out --csv`). The geometry constants mirror common/env/danger_strip_env.h.
 
   plot_danger_strip.py --data D.hdf5 --out F.png --panel LABEL SYNTH.hdf5 TYPES.csv COUNTS.json ...
 """

@@ -15,12 +15,12 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
-#include "common/compute_threads.h"
-#include "common/diffusion_model.h"
-#include "common/diffusion_model_internal.h"
-#include "common/edm.h"
-#include "common/rng.h"
-#include "common/status_macros.h"
+#include "common/runtime/compute_threads.h"
+#include "common/diffusion/diffusion_model.h"
+#include "common/diffusion/diffusion_model_internal.h"
+#include "common/diffusion/edm.h"
+#include "common/base/rng.h"
+#include "common/base/status_macros.h"
 
 namespace rtdiff {
 namespace {

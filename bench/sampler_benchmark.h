@@ -31,7 +31,7 @@
 //                 and compared with mm_gflops.
 //
 // The benchmark uses LibTorch's and the BLAS's thread settings as they are (see
-// common/compute_threads.h); `intra_op_threads` overrides LibTorch's for the run only.
+// common/runtime/compute_threads.h); `intra_op_threads` overrides LibTorch's for the run only.
 // This is a measurement tool, not a test: nothing here asserts a speed.
 //
 // Thread-safety: run one benchmark at a time per process (it changes global thread settings when

@@ -14,13 +14,13 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
-#include "client/synthesis_client.h"
-#include "common/checkpoint.h"
-#include "common/child_process.h"
-#include "common/compute_threads.h"
-#include "common/rng.h"
-#include "common/status_macros.h"
-#include "common/synthesizer.h"
+#include "client/lib/synthesis_client.h"
+#include "common/checkpoint/checkpoint.h"
+#include "common/runtime/child_process.h"
+#include "common/runtime/compute_threads.h"
+#include "common/base/rng.h"
+#include "common/base/status_macros.h"
+#include "common/synthesis/synthesizer.h"
 
 namespace rtdiff {
 namespace {
@@ -213,10 +213,7 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
   RTDIFF_ASSIGN_OR_RETURN(Checkpoint checkpoint, LoadCheckpoint(e2e_dir));
   SynthesisOptions synthesis;
   synthesis.sampling_steps = o.sampling_steps;
-  synthesis.ood_truncation =
-      std::find(checkpoint.extra_files.begin(), checkpoint.extra_files.end(), kOodDetectorFile) !=
-          checkpoint.extra_files.end() &&
-      !o.model.empty();
+  synthesis.ood_truncation = HasOodDetector(checkpoint) && !o.model.empty();
   result.ood_truncation = synthesis.ood_truncation;
   const int64_t obs_dim = checkpoint.model->spec().layout.obs_dim;
   const int64_t action_dim = checkpoint.model->spec().layout.action_dim;
@@ -259,10 +256,7 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
                             synthesizer->Synthesize(o.num_transitions, o.seed, nullptr, nullptr));
     const double inprocess = SecondsSince(start);
 
-    TransitionBatch remote;
-    remote.observations = FloatMatrix(0, obs_dim);
-    remote.actions = FloatMatrix(0, action_dim);
-    remote.next_observations = FloatMatrix(0, obs_dim);
+    TransitionBatch remote = TransitionBatch::Empty(obs_dim, action_dim);
     first_batch = -1;
     start = Clock::now();
     RTDIFF_ASSIGN_OR_RETURN(

@@ -28,5 +28,7 @@ foreach(proto ${RTDIFF_PROTOS})
 endforeach()
 
 add_library(rtdiff_proto STATIC ${RTDIFF_PROTO_SRCS})
-target_include_directories(rtdiff_proto PUBLIC ${RTDIFF_PROTO_OUT})
+add_library(rtdiff::proto ALIAS rtdiff_proto)
+# SYSTEM: warnings in generated code (e.g. -Woverloaded-virtual in *.grpc.pb.h) are not ours.
+target_include_directories(rtdiff_proto SYSTEM PUBLIC ${RTDIFF_PROTO_OUT})
 target_link_libraries(rtdiff_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)

@@ -9,7 +9,8 @@
 # (default 20000), RTDIFF_QUICKSTART_PORT (default 0: any free port).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh
+# Only the three binaries it runs (not the test suite).
+RTDIFF_BUILD_TARGETS="rtdiff rtdiff-coordinator rtdiff-worker" bash scripts/setup.sh
 BUILD_DIR="${RTDIFF_BUILD_DIR:-build}"
 BIN="$BUILD_DIR/bin"
 OUT="${RTDIFF_QUICKSTART_DIR:-out/quickstart}"

@@ -31,4 +31,5 @@ fi
 BUILD_DIR="${RTDIFF_BUILD_DIR:-build}"
 cmake -S . -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE="${RTDIFF_BUILD_TYPE:-RelWithDebInfo}" \
   ${RTDIFF_CMAKE_ARGS:-}
-cmake --build "$BUILD_DIR" -j"$(nproc)"
+# RTDIFF_BUILD_TARGETS: build only these targets (the quickstart builds its three binaries).
+cmake --build "$BUILD_DIR" -j"$(nproc)" ${RTDIFF_BUILD_TARGETS:+--target $RTDIFF_BUILD_TARGETS}

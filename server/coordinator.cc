@@ -13,7 +13,7 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/synchronization/notification.h"
 #include "server/job_scheduler.h"
-#include "server/listen_address.h"
+#include "common/base/host_port.h"
 #include "server/metrics.h"
 #include "server/model_repository.h"
 #include "server/synthesis_service.h"
@@ -83,9 +83,9 @@ class ServingState {
 };
 
 absl::Status CheckOptions(const CoordinatorOptions& o) {
-  if (absl::Status s = ValidateListenAddress(o.listen, "listen"); !s.ok()) return s;
+  if (absl::Status s = ValidateHostPort(o.listen, "listen"); !s.ok()) return s;
   if (!o.metrics_listen.empty()) {
-    if (absl::Status s = ValidateListenAddress(o.metrics_listen, "metrics_listen"); !s.ok()) {
+    if (absl::Status s = ValidateHostPort(o.metrics_listen, "metrics_listen"); !s.ok()) {
       return s;
     }
   }
@@ -119,14 +119,9 @@ struct Coordinator::Impl {
     const absl::Duration period = std::clamp(
         absl::Milliseconds(options.heartbeat_ms) / 2, absl::Milliseconds(10),
         absl::Milliseconds(250));
-    absl::Time last_rescan = absl::Now();
     while (!stop.WaitForNotificationWithTimeout(period)) {
       registry->DropSilentWorkers();
       scheduler->Tick();
-      if (absl::Now() - last_rescan >= absl::Seconds(10)) {  // keeps health and lists current
-        repository->MaybeRescan();
-        last_rescan = absl::Now();
-      }
     }
   }
 };

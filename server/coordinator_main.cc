@@ -14,7 +14,7 @@
 #include <string>
 
 #include "server/coordinator.h"
-#include "server/listen_address.h"
+#include "common/base/host_port.h"
 
 namespace {
 
@@ -97,7 +97,7 @@ int main(int argc, char** argv) {
   for (const auto& [flag, value] : {std::pair{"--listen", options.listen},
                                     std::pair{"--metrics-listen", options.metrics_listen}}) {
     if (value.empty() && std::string(flag) == "--metrics-listen") continue;
-    if (absl::Status s = rtdiff::server::ValidateListenAddress(value, flag); !s.ok()) {
+    if (absl::Status s = rtdiff::ValidateHostPort(value, flag); !s.ok()) {
       return Fail(kExitUsage, std::string(s.message()));
     }
   }
@@ -119,11 +119,11 @@ int main(int argc, char** argv) {
       rtdiff::server::Coordinator::Start(options);
   if (!coordinator.ok()) return Fail(kExitFailure, std::string(coordinator.status().message()));
   g_grpc_started.store(true);
-  const std::string host = rtdiff::server::ParseListenAddress(options.listen, "--listen")->host;
+  const std::string host = rtdiff::ParseHostPort(options.listen, "--listen")->host;
   std::printf("rtdiff-coordinator listening on %s:%d\n", host.c_str(), (*coordinator)->port());
   if (!options.metrics_listen.empty()) {
     const std::string metrics_host =
-        rtdiff::server::ParseListenAddress(options.metrics_listen, "--metrics-listen")->host;
+        rtdiff::ParseHostPort(options.metrics_listen, "--metrics-listen")->host;
     std::printf("metrics on %s:%d\n", metrics_host.c_str(), (*coordinator)->metrics_port());
   }
   std::fflush(stdout);

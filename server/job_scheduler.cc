@@ -7,7 +7,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "client/wire_format.h"
+#include "common/rpc/wire_format.h"
+#include "common/synthesis/synthesis_options.h"
 
 namespace rtdiff::server {
 namespace {
@@ -75,14 +76,6 @@ JobScheduler::JobScheduler(JobSchedulerOptions options) : options_(std::move(opt
   no_workers_since_ = options_.clock();
 }
 
-TransitionBatch JobScheduler::EmptyBatch(const RequestSpec& spec) const {
-  TransitionBatch b;
-  b.observations = FloatMatrix(0, spec.obs_dim);
-  b.actions = FloatMatrix(0, spec.action_dim);
-  b.next_observations = FloatMatrix(0, spec.obs_dim);
-  return b;
-}
-
 // ---------------------------------------------------------------------------------------------
 // Requests.
 
@@ -105,7 +98,7 @@ absl::StatusOr<std::string> JobScheduler::AddRequest(RequestSpec spec,
     }
     if (static_cast<int64_t>(requests_.size()) >= options_.max_active_requests) {
       return absl::ResourceExhaustedError(
-          absl::StrCat(requests_.size(), " requests are active, the limit (--max-requests) is ",
+          absl::StrCat(requests_.size(), " requests are active, the limit (option `max_requests`) is ",
                        options_.max_active_requests, "; retry later"));
     }
     const uint64_t seq = next_request_seq_++;
@@ -244,7 +237,7 @@ void JobScheduler::Deliver(Request& r, Job& job, Effects& fx) {
     // Kept whole (Append would copy it unchanged: same rows, records from offset 0).
     out.batch = std::move(job.result);
   } else {
-    out.batch = EmptyBatch(r.spec);
+    out.batch = TransitionBatch::Empty(r.spec.obs_dim, r.spec.action_dim);
     out.batch.Append(job.result, remaining);
   }
   const int64_t kept = out.batch.size();
@@ -378,7 +371,7 @@ void JobScheduler::StartAttempt(Request& r, Job& job, WorkerSession session, Wor
   job.attempt_id = absl::StrCat(r.id, "/", job.index, "/", job.attempts);
   job.state = JobState::kRunning;
   job.worker = session;
-  job.result = EmptyBatch(r.spec);
+  job.result = TransitionBatch::Empty(r.spec.obs_dim, r.spec.action_dim);
   attempts_[job.attempt_id] = {request_seq_.at(r.id), job.index, session};
   worker.running.insert(job.attempt_id);
 
@@ -398,7 +391,7 @@ void JobScheduler::StartAttempt(Request& r, Job& job, WorkerSession session, Wor
     mine->set_rows(k);
     mine->set_obs_dim(ds);
     for (int64_t i = 0; i < k; ++i) {
-      const int64_t row = (job.index * k + i) % all.rows();
+      const int64_t row = JobInitialStateRow(job.index, k, i, all.rows());
       mine->mutable_values()->Add(all.values().begin() + row * ds,
                                   all.values().begin() + (row + 1) * ds);
       mine->add_terminal(all.terminal().empty() ? false : all.terminal(static_cast<int>(row)));

@@ -52,8 +52,8 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
-#include "common/synthesis_options.h"
-#include "common/transition_batch.h"
+#include "common/synthesis/synthesis_options.h"
+#include "common/data/transition_batch.h"
 #include "rtdiff/v1/worker.pb.h"
 #include "server/metrics.h"
 
@@ -235,7 +235,6 @@ class JobScheduler {
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void Wake(Request& r, Effects& fx) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void PublishQueueDepth() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  TransitionBatch EmptyBatch(const RequestSpec& spec) const;
 
   const JobSchedulerOptions options_;
   std::string request_id_prefix_;

@@ -10,7 +10,7 @@
 #include <exception>
 
 #include "absl/strings/str_cat.h"
-#include "server/listen_address.h"
+#include "common/base/host_port.h"
 
 namespace rtdiff::server {
 
@@ -83,7 +83,7 @@ CoordinatorMetrics::~CoordinatorMetrics() = default;
 
 absl::StatusOr<int> CoordinatorMetrics::Expose(const std::string& host_port) {
   if (impl_->http != nullptr) return absl::FailedPreconditionError("metrics already exposed");
-  absl::StatusOr<ListenAddress> address = ParseListenAddress(host_port, "metrics_listen");
+  absl::StatusOr<HostPort> address = ParseHostPort(host_port, "metrics_listen");
   if (!address.ok()) return address.status();
   try {
     // civetweb takes "HOST:PORT" as written; port 0 binds a free port, reported below.

@@ -10,8 +10,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
-#include "common/checkpoint_manifest.h"
-#include "common/sha256.h"
+#include "common/checkpoint/checkpoint_manifest.h"
+#include "common/base/sha256.h"
 
 namespace rtdiff::server {
 namespace {
@@ -96,7 +96,44 @@ absl::StatusOr<std::unique_ptr<ModelRepository>> ModelRepository::Open(
   std::unique_ptr<ModelRepository> repo(new ModelRepository(root, std::move(options)));
   absl::Status status = repo->Rescan();
   if (!status.ok()) return status;
+  repo->scanner_ = std::thread([r = repo.get()] { r->ScanLoop(); });
   return repo;
+}
+
+ModelRepository::~ModelRepository() {
+  {
+    absl::MutexLock lock(&wake_mu_);
+    stopping_ = true;
+  }
+  if (scanner_.joinable()) scanner_.join();
+}
+
+void ModelRepository::RequestRescan() {
+  absl::MutexLock lock(&wake_mu_);
+  rescan_requested_ = true;
+}
+
+void ModelRepository::ScanLoop() {
+  while (true) {
+    {
+      absl::MutexLock lock(&wake_mu_);
+      const auto woken = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(wake_mu_) {
+        return stopping_ || rescan_requested_;
+      };
+      // Unasked, a scan every background_interval; asked, one once min_rescan_interval has
+      // passed since the last scan.
+      wake_mu_.AwaitWithDeadline(absl::Condition(&woken), LastScan() + options_.background_interval);
+      if (stopping_) return;
+      wake_mu_.AwaitWithDeadline(absl::Condition(&stopping_),
+                                 LastScan() + options_.min_rescan_interval);
+      if (stopping_) return;
+      rescan_requested_ = false;
+    }
+    absl::MutexLock scan(&scan_mu_);
+    if (absl::Status status = RescanLocked(); !status.ok()) {
+      spdlog::error("model repository: rescan failed: {}", status.ToString());
+    }
+  }
 }
 
 absl::Status ModelRepository::Rescan() {
@@ -113,18 +150,11 @@ absl::Status ModelRepository::RescanLocked() {
   }
 }
 
-bool ModelRepository::ScannedRecently() const {
+absl::Time ModelRepository::LastScan() const {
   absl::ReaderMutexLock lock(&mu_);
-  return absl::Now() - last_scan_ < options_.min_rescan_interval;
+  return last_scan_;
 }
 
-void ModelRepository::MaybeRescan() {
-  if (ScannedRecently()) return;
-  absl::MutexLock scan(&scan_mu_);
-  if (ScannedRecently()) return;  // another caller just scanned
-  absl::Status status = RescanLocked();
-  if (!status.ok()) spdlog::error("model repository: rescan failed: {}", status.ToString());
-}
 
 absl::Status ModelRepository::ScanLocked() {
   std::error_code ec;
@@ -277,18 +307,16 @@ absl::StatusOr<std::shared_ptr<const ModelEntry>> ModelRepository::Resolve(
   }
   absl::StatusOr<std::shared_ptr<const ModelEntry>> entry = Lookup(name, version);
   if (entry.ok() || !absl::IsNotFound(entry.status())) return entry;
-  MaybeRescan();
-  return Lookup(name, version);
+  RequestRescan();
+  return entry;
 }
 
 absl::StatusOr<std::shared_ptr<const ModelEntry>> ModelRepository::FindByDigest(
     const std::string& digest) {
-  for (int pass = 0; pass < 2; ++pass) {
-    const std::shared_ptr<const Index> index = this->index();
-    const auto it = index->by_digest.find(digest);
-    if (it != index->by_digest.end()) return it->second;
-    if (pass == 0) MaybeRescan();
-  }
+  const std::shared_ptr<const Index> index = this->index();
+  const auto it = index->by_digest.find(digest);
+  if (it != index->by_digest.end()) return it->second;
+  RequestRescan();
   return absl::NotFoundError(
       absl::StrCat("no checkpoint with digest '", digest, "' in the model repository ", root_));
 }

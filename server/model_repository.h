@@ -11,10 +11,12 @@
 // digits only compare numerically ("10" > "9") and rank above any other version, and other
 // versions compare as strings.
 //
-// Scans: Open() scans once. Rescan() scans again; MaybeRescan() does so only when the last scan is
-// older than `min_rescan_interval` (ListModels and unknown names call it, so a newly trained model
-// is picked up without a restart). A directory whose files (names, sizes, mtimes) did not change
-// since the last scan is not hashed again, so rescans of an unchanged repository are cheap.
+// Scans: Open() scans once and starts a background scanner thread. RequestRescan() wakes it
+// without waiting (ListModels and unknown names or digests call it, so a newly trained model is
+// picked up without a restart, within about `min_rescan_interval`); it also scans every
+// `background_interval`. Lookups never scan, so no gRPC thread hashes checkpoints. Rescan()
+// scans synchronously. A directory whose files (names, sizes, mtimes) did not change since the
+// last scan is not hashed again, so rescans of an unchanged repository are cheap.
 //
 // Thread-safety: every method may be called concurrently; scans are serialised and never block
 // lookups (the new index replaces the old one at the end of a scan). Entries are immutable and
@@ -27,6 +29,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
@@ -64,8 +67,10 @@ struct SkippedCheckpoint {
 };
 
 struct ModelRepositoryOptions {
-  // MaybeRescan() scans at most this often (default 1 s).
+  // Requested rescans run at most this often (default 1 s).
   absl::Duration min_rescan_interval = absl::Seconds(1);
+  // The background scanner also rescans this often unasked (keeps health and lists current).
+  absl::Duration background_interval = absl::Seconds(10);
   // Called with the number of valid checkpoints after every scan that changed it (and after
   // Open's first scan). Runs on the scanning thread, serialised; must not call back into the
   // repository.
@@ -83,20 +88,25 @@ class ModelRepository {
   [[nodiscard]] static absl::StatusOr<std::unique_ptr<ModelRepository>> Open(
       const std::string& root, ModelRepositoryOptions options = {});
 
-  // Scans now. On failure (the root became unreadable) the previous index is kept.
+  ~ModelRepository();  // stops and joins the background scanner
+  ModelRepository(const ModelRepository&) = delete;
+  ModelRepository& operator=(const ModelRepository&) = delete;
+
+  // Scans now, on the calling thread. On failure (the root became unreadable) the previous index
+  // is kept.
   [[nodiscard]] absl::Status Rescan();
-  // Rescans when the last scan is older than min_rescan_interval; errors are logged.
-  void MaybeRescan();
+  // Asks the background scanner for a scan (at most one per min_rescan_interval); returns at
+  // once. Scan errors are logged.
+  void RequestRescan();
 
   // Every valid checkpoint, by name, then version (oldest first).
   std::vector<v1::ModelInfo> List() const;
   // Resolves "name" (latest version) or "name@version". INVALID_ARGUMENT for an empty or
   // malformed name; FAILED_PRECONDITION with the reason when what was asked for exists only as
-  // invalid checkpoints; NOT_FOUND naming the model otherwise. An unknown name triggers
-  // MaybeRescan() before failing.
+  // invalid checkpoints; NOT_FOUND naming the model otherwise (and RequestRescan()).
   [[nodiscard]] absl::StatusOr<std::shared_ptr<const ModelEntry>> Resolve(const std::string& model);
-  // The checkpoint whose manifest has sha256 `digest`; NOT_FOUND naming it otherwise (after
-  // MaybeRescan()).
+  // The checkpoint whose manifest has sha256 `digest`; NOT_FOUND naming it otherwise (and
+  // RequestRescan()).
   [[nodiscard]] absl::StatusOr<std::shared_ptr<const ModelEntry>> FindByDigest(
       const std::string& digest);
 
@@ -127,7 +137,8 @@ class ModelRepository {
 
   absl::Status RescanLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(scan_mu_);
   absl::Status ScanLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(scan_mu_);  // may throw filesystem_error
-  bool ScannedRecently() const ABSL_LOCKS_EXCLUDED(mu_);
+  absl::Time LastScan() const ABSL_LOCKS_EXCLUDED(mu_);
+  void ScanLoop();
   absl::StatusOr<std::shared_ptr<const ModelEntry>> Lookup(const std::string& name,
                                                            const std::string& version) const
       ABSL_LOCKS_EXCLUDED(mu_);
@@ -142,6 +153,11 @@ class ModelRepository {
   mutable absl::Mutex mu_;
   std::shared_ptr<const Index> index_ ABSL_GUARDED_BY(mu_);
   absl::Time last_scan_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
+
+  absl::Mutex wake_mu_;
+  bool rescan_requested_ ABSL_GUARDED_BY(wake_mu_) = false;
+  bool stopping_ ABSL_GUARDED_BY(wake_mu_) = false;
+  std::thread scanner_;  // started by Open, after the first scan
 };
 
 }  // namespace rtdiff::server

@@ -3,9 +3,9 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
-#include "client/wire_format.h"
-#include "common/env_reward.h"
-#include "common/synthesis_options.h"
+#include "common/rpc/wire_format.h"
+#include "common/env/env_reward.h"
+#include "common/synthesis/synthesis_options.h"
 
 namespace rtdiff::server {
 namespace {
@@ -62,9 +62,7 @@ absl::StatusOr<RequestSpec> MakeRequestSpec(const v1::SynthesizeRequest& request
   }
   const v1::ModelInfo& info = model.info;
   if (options.ood_truncation && !info.has_ood_detector()) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "model ", model.qualified_name(),
-        " has no OOD detector: set options.ood_truncation = false (or retrain with one)"));
+    return OodDetectorMissingError(absl::StrCat("model ", model.qualified_name()));
   }
   if (options.rewards == RewardSource::kEnv) {
     if (absl::StatusOr<EnvReward> reward = EnvReward::ForEnv(info.env_name()); !reward.ok()) {

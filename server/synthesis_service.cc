@@ -7,7 +7,8 @@
 #include <memory>
 
 #include "absl/synchronization/mutex.h"
-#include "client/wire_format.h"
+#include "common/rpc/wire_format.h"
+#include "server/finish_once.h"
 #include "server/synthesis_request.h"
 
 namespace rtdiff::server {
@@ -47,8 +48,8 @@ class SynthesizeReactor final : public grpc::ServerWriteReactor<v1::SynthesizeRe
     absl::MutexLock lock(&mu_);
     writing_ = false;
     pending_.pop_front();
-    if (finish_requested_) {
-      CallFinishLocked();
+    if (finish_.requested()) {
+      finish_.Flush(this);
     } else if (!ok) {
       FinishLocked(absl::CancelledError("the client stopped reading"));
     } else if (summary_queued_ && pending_.empty()) {
@@ -79,7 +80,7 @@ class SynthesizeReactor final : public grpc::ServerWriteReactor<v1::SynthesizeRe
     {
       absl::MutexLock lock(&mu_);
       id = request_id_;
-      status = final_status_;
+      status = finish_.status();
     }
     if (!id.empty()) {
       scheduler_->CancelRequest(id);  // idempotent: forgets the request in every case
@@ -103,7 +104,7 @@ class SynthesizeReactor final : public grpc::ServerWriteReactor<v1::SynthesizeRe
 
   // Writes the next message, taking outputs from the scheduler until one has something to send.
   void WriteNextLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    while (!finish_requested_ && !request_id_.empty()) {
+    while (!finish_.requested() && !request_id_.empty()) {
       if (!pending_.empty()) {
         writing_ = true;
         StartWrite(&pending_.front());
@@ -131,18 +132,8 @@ class SynthesizeReactor final : public grpc::ServerWriteReactor<v1::SynthesizeRe
     }
   }
 
-  // Finishes once; when a write is in flight, OnWriteDone finishes.
   void FinishLocked(const absl::Status& status) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (finish_requested_) return;
-    finish_requested_ = true;
-    final_status_ = status;
-    if (!writing_) CallFinishLocked();
-  }
-
-  void CallFinishLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (finish_called_) return;
-    finish_called_ = true;
-    Finish(ToGrpcStatus(final_status_));
+    finish_.Request(this, status, writing_);
   }
 
   grpc::CallbackServerContext* const context_;
@@ -158,9 +149,7 @@ class SynthesizeReactor final : public grpc::ServerWriteReactor<v1::SynthesizeRe
   std::deque<v1::SynthesizeResponse> pending_ ABSL_GUARDED_BY(mu_);  // front: being written
   bool writing_ ABSL_GUARDED_BY(mu_) = false;
   bool summary_queued_ ABSL_GUARDED_BY(mu_) = false;
-  bool finish_requested_ ABSL_GUARDED_BY(mu_) = false;
-  bool finish_called_ ABSL_GUARDED_BY(mu_) = false;
-  absl::Status final_status_ ABSL_GUARDED_BY(mu_);
+  FinishOnce finish_ ABSL_GUARDED_BY(mu_);
 };
 
 }  // namespace
@@ -168,7 +157,7 @@ class SynthesizeReactor final : public grpc::ServerWriteReactor<v1::SynthesizeRe
 grpc::ServerUnaryReactor* SynthesisService::ListModels(grpc::CallbackServerContext* context,
                                                        const v1::ListModelsRequest* /*request*/,
                                                        v1::ListModelsResponse* response) {
-  repository_->MaybeRescan();
+  repository_->RequestRescan();
   for (v1::ModelInfo& info : repository_->List()) *response->add_models() = std::move(info);
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   reactor->Finish(grpc::Status::OK);

@@ -11,7 +11,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
-#include "client/wire_format.h"
+#include "common/rpc/wire_format.h"
+#include "server/finish_once.h"
 
 namespace rtdiff::server {
 namespace {
@@ -39,14 +40,14 @@ class WorkerStreamReactor final
 
   void Send(v1::CoordinatorMessage message) override {
     absl::MutexLock lock(&mu_);
-    if (finish_requested_) return;
+    if (finish_.requested()) return;
     outbox_.push_back(std::move(message));
     MaybeWriteLocked();
   }
 
   void Close(const absl::Status& status) override {
     absl::MutexLock lock(&mu_);
-    if (writing_ && !finish_requested_) context_->TryCancel();  // the peer may not be reading
+    if (writing_ && !finish_.requested()) context_->TryCancel();  // the peer may not be reading
     FinishLocked(status);
   }
 
@@ -59,7 +60,7 @@ class WorkerStreamReactor final
     }
     if (!Dispatch()) return;
     absl::MutexLock lock(&mu_);
-    if (!finish_requested_) StartRead(&in_);
+    if (!finish_.requested()) StartRead(&in_);
   }
 
   void OnWriteDone(bool ok) override {
@@ -67,12 +68,12 @@ class WorkerStreamReactor final
       absl::MutexLock lock(&mu_);
       writing_ = false;
       outbox_.pop_front();
-      if (ok && !finish_requested_) {
+      if (ok && !finish_.requested()) {
         MaybeWriteLocked();
         return;
       }
       FinishLocked(absl::UnavailableError("the stream to the worker broke"));
-      CallFinishLocked();
+      finish_.Flush(this);
     }
     if (!ok) Lost("its stream broke");
   }
@@ -162,23 +163,13 @@ class WorkerStreamReactor final
   }
 
   void MaybeWriteLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (writing_ || hold_writes_ || finish_requested_ || outbox_.empty()) return;
+    if (writing_ || hold_writes_ || finish_.requested() || outbox_.empty()) return;
     writing_ = true;
     StartWrite(&outbox_.front());
   }
 
-  // Finishes once; when a write is in flight, OnWriteDone finishes.
   void FinishLocked(const absl::Status& status) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (finish_requested_) return;
-    finish_requested_ = true;
-    final_status_ = status;
-    if (!writing_) CallFinishLocked();
-  }
-
-  void CallFinishLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (finish_called_) return;
-    finish_called_ = true;
-    Finish(ToGrpcStatus(final_status_));
+    finish_.Request(this, status, writing_);
   }
 
   grpc::CallbackServerContext* const context_;
@@ -193,9 +184,7 @@ class WorkerStreamReactor final
   std::deque<v1::CoordinatorMessage> outbox_ ABSL_GUARDED_BY(mu_);  // front: being written
   bool writing_ ABSL_GUARDED_BY(mu_) = false;
   bool hold_writes_ ABSL_GUARDED_BY(mu_) = false;
-  bool finish_requested_ ABSL_GUARDED_BY(mu_) = false;
-  bool finish_called_ ABSL_GUARDED_BY(mu_) = false;
-  absl::Status final_status_ ABSL_GUARDED_BY(mu_);
+  FinishOnce finish_ ABSL_GUARDED_BY(mu_);
 };
 
 // One FetchCheckpoint call: the checkpoint's files chunk by chunk, one write in flight. Reads of
@@ -235,7 +224,7 @@ class CheckpointReactor final : public grpc::ServerWriteReactor<v1::CheckpointCh
     absl::StatusOr<bool> more = FillChunk();
     if (!more.ok()) {
       spdlog::error("checkpoint {}: {}", entry_->qualified_name(), more.status().ToString());
-      repository_->MaybeRescan();
+      repository_->RequestRescan();
       Finish(ToGrpcStatus(more.status()));
     } else if (*more) {
       StartWrite(&chunk_);

@@ -21,11 +21,11 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_replace.h"
 #include "absl/strings/str_split.h"
-#include "client/wire_format.h"
-#include "common/checkpoint.h"
-#include "common/ood_detector.h"
-#include "common/sha256.h"
-#include "common/status_macros.h"
+#include "common/rpc/wire_format.h"
+#include "common/checkpoint/checkpoint.h"
+#include "common/ood/ood_detector.h"
+#include "common/base/sha256.h"
+#include "common/base/status_macros.h"
 #include "rtdiff/v1/worker.grpc.pb.h"
 
 namespace rtdiff {
@@ -229,9 +229,7 @@ absl::StatusOr<std::shared_ptr<const Synthesizer>> CheckpointCache::GetSynthesiz
   absl::MutexLock lock(&l.mu);
   if (auto it = l.synthesizers.find(key); it != l.synthesizers.end()) return it->second;
   if (options.ood_truncation && l.detector == nullptr) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("model ", model, " (digest ", digest, ") has no OOD detector (",
-                     kOodDetectorFile, "); request it with options.ood_truncation = false"));
+    return OodDetectorMissingError(absl::StrCat("model ", model, " (digest ", digest, ")"));
   }
   absl::StatusOr<std::unique_ptr<Synthesizer>> synthesizer =
       Synthesizer::Create(l.diffusion_model, l.detector, l.pool, options);
@@ -301,16 +299,12 @@ absl::StatusOr<std::shared_ptr<CheckpointCache::Loaded>> CheckpointCache::Load(
   auto loaded = std::make_shared<Loaded>();
   loaded->model = model;
   loaded->digest = digest;
-  const auto& extras = checkpoint->extra_files;
-  if (std::find(extras.begin(), extras.end(), kOodDetectorFile) != extras.end()) {
-    absl::StatusOr<std::unique_ptr<OodDetector>> detector = OodDetector::Load(
-        (fs::path(*dir) / kOodDetectorFile).string(), checkpoint->model->spec().layout.obs_dim);
-    if (!detector.ok()) {
-      return WithPrefix(detector.status(),
-                        absl::StrCat("checkpoint ", model, " (digest ", digest, "): "));
-    }
-    loaded->detector = std::move(detector).value();
+  absl::StatusOr<std::shared_ptr<const OodDetector>> detector = LoadOodDetector(*checkpoint);
+  if (!detector.ok()) {
+    return WithPrefix(detector.status(),
+                      absl::StrCat("checkpoint ", model, " (digest ", digest, "): "));
   }
+  loaded->detector = *std::move(detector);
   loaded->diffusion_model = std::move(checkpoint->model);
   loaded->pool = std::make_shared<const StatePool>(std::move(checkpoint->pool));
   spdlog::info("checkpoint {} (digest {}) loaded from {} ({}) in {:.2f} s", model, digest, *dir,

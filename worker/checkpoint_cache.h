@@ -38,7 +38,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
-#include "common/synthesizer.h"
+#include "common/synthesis/synthesizer.h"
 #include "worker/worker_metrics.h"
 
 namespace grpc {

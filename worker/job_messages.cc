@@ -1,7 +1,7 @@
 #include "worker/job_messages.h"
 
 #include "absl/strings/str_cat.h"
-#include "client/wire_format.h"
+#include "common/rpc/wire_format.h"
 
 namespace rtdiff {
 

@@ -7,6 +7,7 @@
 #include <exception>
 
 #include "absl/strings/str_cat.h"
+#include "common/synthesis/synthesis_options.h"
 
 namespace rtdiff {
 
@@ -34,10 +35,8 @@ absl::Status SelectJobStates(const JobSpec& spec, FloatMatrix* states,
   const int64_t k = spec.options.states_per_job;
   *states = FloatMatrix(k, all.cols);
   terminal->assign(static_cast<size_t>(k), 0);
-  // job_index·K mod rows, computed without overflow.
-  const int64_t first = ((spec.job_index % all.rows) * (k % all.rows)) % all.rows;
   for (int64_t i = 0; i < k; ++i) {
-    const int64_t row = (first + i) % all.rows;
+    const int64_t row = JobInitialStateRow(spec.job_index, k, i, all.rows);
     std::memcpy(states->row(i), all.row(row), sizeof(float) * all.cols);
     if (!spec.initial_terminal.empty()) (*terminal)[i] = spec.initial_terminal[row] != 0;
   }

@@ -31,7 +31,7 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
-#include "common/synthesizer.h"
+#include "common/synthesis/synthesizer.h"
 #include "worker/worker_metrics.h"
 
 namespace rtdiff {

@@ -22,11 +22,11 @@
 #include <string>
 #include <thread>
 
-#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "common/compute_threads.h"
-#include "common/heap_tuning.h"
+#include "common/runtime/compute_threads.h"
+#include "common/base/heap_tuning.h"
+#include "common/base/host_port.h"
 #include "worker/checkpoint_cache.h"
 #include "worker/coordinator_session.h"
 #include "worker/health_server.h"
@@ -47,14 +47,6 @@ int g_signal_pipe[2] = {-1, -1};
 extern "C" void OnStopSignal(int signal_number) {
   const char byte = static_cast<char>(signal_number);
   [[maybe_unused]] const ssize_t n = ::write(g_signal_pipe[1], &byte, 1);
-}
-
-// "HOST:PORT" with a port in [min_port, 65535].
-bool IsHostPort(const std::string& address, int min_port) {
-  const size_t colon = address.rfind(':');
-  if (colon == std::string::npos || colon == 0) return false;
-  int port = 0;
-  return absl::SimpleAtoi(address.substr(colon + 1), &port) && port >= min_port && port <= 65535;
 }
 
 constexpr char kFallbackCacheDir[] = "/tmp/rtdiff-worker-cache";
@@ -121,14 +113,15 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     return Usage(e.what());
   }
-  if (!IsHostPort(coordinator, 1)) {
-    return Usage(absl::StrCat("--coordinator: expected HOST:PORT, got '", coordinator, "'"));
+  if (absl::Status s = rtdiff::ValidateHostPort(coordinator, "--coordinator", 1); !s.ok()) {
+    return Usage(std::string(s.message()));
   }
-  if (!metrics_listen.empty() && !IsHostPort(metrics_listen, 0)) {
-    return Usage(absl::StrCat("--metrics-listen: expected HOST:PORT, got '", metrics_listen, "'"));
-  }
-  if (!health_listen.empty() && !IsHostPort(health_listen, 0)) {
-    return Usage(absl::StrCat("--health-listen: expected HOST:PORT, got '", health_listen, "'"));
+  for (const auto& [flag, value] : {std::pair<const char*, const std::string&>{"--metrics-listen", metrics_listen},
+                                    std::pair<const char*, const std::string&>{"--health-listen", health_listen}}) {
+    if (value.empty()) continue;
+    if (absl::Status s = rtdiff::ValidateHostPort(value, flag); !s.ok()) {
+      return Usage(std::string(s.message()));
+    }
   }
   if (cache_dir.empty()) return Usage("--cache-dir: must not be empty");
   if (worker_id.empty()) worker_id = DefaultWorkerId();

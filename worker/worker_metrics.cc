@@ -7,7 +7,7 @@
 #include <prometheus/text_serializer.h>
 
 #include "absl/strings/str_cat.h"
-#include "common/metrics_http_server.h"
+#include "common/runtime/metrics_http_server.h"
 
 namespace rtdiff {
 

@@ -11,7 +11,7 @@
 //
 // prometheus-cpp (registry and text format) stays inside the .cc file. The endpoint is a
 // MetricsHttpServer, not prometheus::Exposer, which cannot start threads in a LibTorch process
-// (see common/metrics_http_server.h).
+// (see common/runtime/metrics_http_server.h).
 //
 // Thread-safety: every method may be called concurrently.
 #ifndef RTDIFF_WORKER_WORKER_METRICS_H_

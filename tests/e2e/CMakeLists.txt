@@ -1,4 +1,8 @@
 # End-to-end tests with real processes: rtdiff, rtdiff-coordinator and rtdiff-worker on loopback.
 rtdiff_cc_test(NAME service_e2e_test SRCS service_e2e_test.cc
-  DEPS rtdiff_client rtdiff_synthesis rtdiff_test_support TIMEOUT 900)
+  DEPS rtdiff::client rtdiff::synthesis rtdiff::hdf5 rtdiff::test_support LABELS slow e2e TIMEOUT 900)
 add_dependencies(service_e2e_test rtdiff rtdiff-coordinator rtdiff-worker)
+target_compile_definitions(service_e2e_test PRIVATE
+  RTDIFF_CLI_BINARY="$<TARGET_FILE:rtdiff>"
+  RTDIFF_COORDINATOR_BINARY="$<TARGET_FILE:rtdiff-coordinator>"
+  RTDIFF_WORKER_BINARY="$<TARGET_FILE:rtdiff-worker>")

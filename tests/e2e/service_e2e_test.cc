@@ -26,9 +26,9 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
-#include "client/synthesis_client.h"
-#include "common/synthetic_file.h"
-#include "common/child_process.h"
+#include "client/lib/synthesis_client.h"
+#include "common/data/synthetic_file.h"
+#include "common/runtime/child_process.h"
 #include "tests/support/probes.h"
 
 namespace rtdiff {
@@ -43,13 +43,16 @@ using testing::kNotServing;
 using testing::kServing;
 using testing::WaitFor;
 
-const std::string kBin = std::string(RTDIFF_BINARY_DIR) + "/bin/";
+// The binaries under test, from CMake ($<TARGET_FILE:...>).
+const std::string kRtdiff = RTDIFF_CLI_BINARY;
+const std::string kCoordinator = RTDIFF_COORDINATOR_BINARY;
+const std::string kWorkerBinary = RTDIFF_WORKER_BINARY;
 const std::string kService = "rtdiff.v1.SynthesisService";
 
 // Runs `rtdiff args...` to completion (bounded); its exit code, or -1 on timeout.
 // Its stdout (progress) is drained as it runs.
 int RunCli(const std::vector<std::string>& args, const std::string& log, seconds timeout) {
-  ChildProcess p(kBin + "rtdiff", args, log);
+  ChildProcess p(kRtdiff, args, log);
   const auto deadline = std::chrono::steady_clock::now() + timeout;
   while (std::chrono::steady_clock::now() < deadline) {
     (void)p.ReadLine(milliseconds(100));
@@ -131,7 +134,7 @@ class ServiceE2eTest : public ::testing::Test {
   void StartCoordinator(const std::string& repo, int port = 0) {
     const std::string log = Path(absl::StrCat("coordinator-", ++processes_, ".log"));
     coordinator_ = std::make_unique<ChildProcess>(
-        kBin + "rtdiff-coordinator",
+        kCoordinator,
         std::vector<std::string>{"--listen", absl::StrCat("127.0.0.1:", port), "--model-repo", repo,
                                  "--metrics-listen", "127.0.0.1:0", "--heartbeat-ms", "500"},
         log);
@@ -162,7 +165,7 @@ class ServiceE2eTest : public ::testing::Test {
     const int n = ++processes_;
     w.cache_dir = Path(absl::StrCat("cache-", n));
     w.process = std::make_unique<ChildProcess>(
-        kBin + "rtdiff-worker",
+        kWorkerBinary,
         std::vector<std::string>{"--coordinator", target_, "--threads", "1", "--slots", "1",
                                  "--cache-dir", w.cache_dir, "--worker-id", absl::StrCat("w", n),
                                  "--metrics-listen", "127.0.0.1:0", "--health-listen",
@@ -279,10 +282,7 @@ TEST_F(ServiceE2eTest, KillNineOfAWorkerMidRequestStillGivesTheLocalOutput) {
   // 6 jobs of 16 states × 8 noises × 32 transitions, ~1 s of sampling each.
   const RemoteSynthesisRequest request = SlowRequest(6 * 4096 - 100, 24, 16);
   std::atomic<bool> killed{false};
-  TransitionBatch got;
-  got.observations = FloatMatrix(0, 4);
-  got.actions = FloatMatrix(0, 2);
-  got.next_observations = FloatMatrix(0, 4);
+  TransitionBatch got = TransitionBatch::Empty(4, 2);
   auto summary = client_->Synthesize(
       request,
       [&](const TransitionBatch& run, int64_t offset) {
@@ -572,7 +572,7 @@ TEST_F(ServiceE2eTest, AgentTrainFillsItsSyntheticBufferFromTheStream) {
 // bit-identical to in-process synthesis, and the JSON line carries the fields.
 TEST_F(ServiceE2eTest, BenchServiceRunsItsClusterAndReportsItsFields) {
   auto bench = [&](const std::string& workers) {
-    ChildProcess p(kBin + "rtdiff",
+    ChildProcess p(kRtdiff,
                    {"bench", "service", "--workers", workers, "--num-transitions", "300",
                     "--steps", "2", "--stream-transitions", "300000", "--json"},
                    Path("bench-" + workers + ".err"));

@@ -2,16 +2,15 @@
 # coordinator_test runs the whole coordinator in-process on a loopback port.
 rtdiff_cc_library(NAME rtdiff_server_testing
   SRCS test_checkpoint.cc
-  PUBLIC_DEPS rtdiff_synthesis GTest::gtest)
+  PUBLIC_DEPS rtdiff::synthesis GTest::gtest)
 
 rtdiff_cc_test(NAME model_repository_test SRCS model_repository_test.cc
-  DEPS rtdiff_server rtdiff_server_testing spdlog::spdlog)
-rtdiff_cc_test(NAME job_scheduler_test SRCS job_scheduler_test.cc DEPS rtdiff_server)
-rtdiff_cc_test(NAME worker_registry_test SRCS worker_registry_test.cc DEPS rtdiff_server)
-rtdiff_cc_test(NAME synthesis_request_test SRCS synthesis_request_test.cc DEPS rtdiff_server)
-rtdiff_cc_test(NAME listen_address_test SRCS listen_address_test.cc DEPS rtdiff_server)
+  DEPS rtdiff::server rtdiff::server_testing spdlog::spdlog LABELS fast)
+rtdiff_cc_test(NAME job_scheduler_test SRCS job_scheduler_test.cc DEPS rtdiff::server LABELS fast)
+rtdiff_cc_test(NAME worker_registry_test SRCS worker_registry_test.cc DEPS rtdiff::server LABELS fast)
+rtdiff_cc_test(NAME synthesis_request_test SRCS synthesis_request_test.cc DEPS rtdiff::server LABELS fast)
 rtdiff_cc_test(NAME coordinator_test SRCS coordinator_test.cc
-  DEPS rtdiff_server rtdiff_server_testing rtdiff_test_support TIMEOUT 300)
+  DEPS rtdiff::server rtdiff::server_testing rtdiff::test_support LABELS slow TIMEOUT 300)
 
 # The coordinator's dynamic section has no LibTorch, HDF5 or MuJoCo (it links the torch-free
 # manifest, options and batch layers only).

@@ -15,10 +15,10 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
-#include "client/wire_format.h"
-#include "common/checkpoint.h"
-#include "common/sha256.h"
-#include "common/synthesizer.h"
+#include "common/rpc/wire_format.h"
+#include "common/checkpoint/checkpoint.h"
+#include "common/base/sha256.h"
+#include "common/synthesis/synthesizer.h"
 #include "rtdiff/v1/synthesis.grpc.pb.h"
 #include "rtdiff/v1/worker.grpc.pb.h"
 #include "tests/server/test_checkpoint.h"
@@ -237,9 +237,7 @@ class CoordinatorTest : public ::testing::Test {
       context->set_deadline(In(seconds(60)));
     }
     Stream out;
-    out.batch.observations = FloatMatrix(0, 4);
-    out.batch.actions = FloatMatrix(0, 2);
-    out.batch.next_observations = FloatMatrix(0, 4);
+    out.batch = TransitionBatch::Empty(4, 2);
     auto reader = synthesis_->Synthesize(context, request);
     v1::SynthesizeResponse response;
     while (reader->Read(&response)) {

@@ -7,8 +7,8 @@
 #include <random>
 
 #include "absl/strings/str_cat.h"
-#include "client/wire_format.h"
-#include "common/rng.h"
+#include "common/rpc/wire_format.h"
+#include "common/base/rng.h"
 
 namespace rtdiff::server {
 namespace {
@@ -57,10 +57,7 @@ class CountingObserver : public RequestObserver {
 // (job, row) so tests can check what went where. `salt` changes the values (a "different"
 // computation, e.g. a dead worker's partial output).
 TransitionBatch JobOutput(int64_t job, const std::vector<int64_t>& lengths, float salt = 0) {
-  TransitionBatch b;
-  b.observations = FloatMatrix(0, kObs);
-  b.actions = FloatMatrix(0, kAct);
-  b.next_observations = FloatMatrix(0, kObs);
+  TransitionBatch b = TransitionBatch::Empty(kObs, kAct);
   for (size_t t = 0; t < lengths.size(); ++t) {
     b.trajectories.push_back({job, 0, static_cast<int64_t>(t), 0, lengths[t], b.size(),
                               t % 2 == 0 ? -1.0f : 2.5f});
@@ -192,10 +189,7 @@ TEST_F(JobSchedulerTest, CutsTheLastJobToExactlyNAsTransitionBatchAppendDoes) {
   Drained d = Drain(*s, id);
   ASSERT_EQ(d.batches.size(), 3u);
   const TransitionBatch& last = d.batches[2].batch;
-  TransitionBatch expected;
-  expected.observations = FloatMatrix(0, kObs);
-  expected.actions = FloatMatrix(0, kAct);
-  expected.next_observations = FloatMatrix(0, kObs);
+  TransitionBatch expected = TransitionBatch::Empty(kObs, kAct);
   expected.Append(JobOutput(2, {3, 3, 3, 1}), 5);
   ASSERT_EQ(last.size(), 5);
   EXPECT_EQ(last.observations.data, expected.observations.data);
@@ -457,10 +451,7 @@ TEST_F(JobSchedulerTest, StreamIsTheSameWhateverWorkersRanTheJobs) {
     for (int i = 1; i <= workers; ++i) channels[i] = AddWorker(*s, i, 2);
     const std::string id = Add(*s, Spec(n));
     std::mt19937 shuffle(static_cast<uint32_t>(shuffle_seed));
-    TransitionBatch stream;
-    stream.observations = FloatMatrix(0, kObs);
-    stream.actions = FloatMatrix(0, kAct);
-    stream.next_observations = FloatMatrix(0, kObs);
+    TransitionBatch stream = TransitionBatch::Empty(kObs, kAct);
     std::set<std::string> done;
     bool killed = false;
     for (int round = 0; round < 1000; ++round) {
@@ -468,7 +459,7 @@ TEST_F(JobSchedulerTest, StreamIsTheSameWhateverWorkersRanTheJobs) {
       std::vector<std::pair<WorkerSession, v1::JobAssignment>> running;
       for (auto& [session, channel] : channels) {
         std::set<std::string> cancelled;
-        for (const auto& id : channel->Cancelled()) cancelled.insert(id);
+        for (const auto& cancelled_id : channel->Cancelled()) cancelled.insert(cancelled_id);
         for (const auto& m : channel->messages) {
           if (m.has_job() && !done.count(m.job().job_id()) && !cancelled.count(m.job().job_id())) {
             running.emplace_back(session, m.job());

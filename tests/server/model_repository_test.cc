@@ -1,6 +1,9 @@
 #include "server/model_repository.h"
 
 #include <gtest/gtest.h>
+
+#include <chrono>
+#include <thread>
 #include <spdlog/sinks/ostream_sink.h>
 #include <spdlog/spdlog.h>
 
@@ -8,7 +11,8 @@
 #include <fstream>
 #include <sstream>
 
-#include "common/sha256.h"
+#include "absl/synchronization/mutex.h"
+#include "common/base/sha256.h"
 #include "tests/server/test_checkpoint.h"
 
 namespace rtdiff::server {
@@ -169,22 +173,34 @@ TEST_F(ModelRepositoryTest, FilesListTheManifestFirstThenEveryListedFileWithItsD
 TEST_F(ModelRepositoryTest, IgnoresHiddenDirectoriesAndPicksUpNewVersionsOnRescan) {
   Add("maze", "1");
   Add("maze", ".tmp-2");  // SaveCheckpoint's temporary sibling
-  std::vector<int64_t> counts;
+  absl::Mutex mu;
+  std::vector<int64_t> counts;  // guarded by mu: the background scanner appends
   ModelRepositoryOptions options;
   options.min_rescan_interval = absl::ZeroDuration();
-  options.on_model_count_changed = [&counts](int64_t n) { counts.push_back(n); };
+  options.on_model_count_changed = [&](int64_t n) {
+    absl::MutexLock lock(&mu);
+    counts.push_back(n);
+  };
   auto repo = Open(options);
   EXPECT_EQ(repo->size(), 1);
   EXPECT_TRUE(repo->skipped().empty());
 
   Add("maze", "2");
-  auto latest = repo->Resolve("maze@2");  // unknown: triggers a rescan
-  ASSERT_TRUE(latest.ok()) << latest.status();
+  // A lookup never scans: the unknown version is NOT_FOUND at once and a scan is requested,
+  // which the background scanner runs.
+  EXPECT_EQ(repo->Resolve("maze@2").status().code(), absl::StatusCode::kNotFound);
+  bool found = false;
+  for (int i = 0; i < 200 && !found; ++i) {  // up to 10 s
+    found = repo->Resolve("maze@2").ok();
+    if (!found) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  ASSERT_TRUE(found) << "the background scan did not pick up maze@2";
   EXPECT_EQ((*repo->Resolve("maze"))->info.version(), "2");
 
   fs::remove_all(fs::path(root_) / "maze");
   ASSERT_TRUE(repo->Rescan().ok());
   EXPECT_EQ(repo->size(), 0);
+  absl::MutexLock lock(&mu);
   EXPECT_EQ(counts, (std::vector<int64_t>{1, 2, 0}));
 }
 

@@ -6,9 +6,9 @@
 #include <atomic>
 #include <filesystem>
 
-#include "common/checkpoint.h"
-#include "common/rng.h"
-#include "common/synthesizer.h"
+#include "common/checkpoint/checkpoint.h"
+#include "common/base/rng.h"
+#include "common/synthesis/synthesizer.h"
 
 namespace rtdiff::server::testing {
 

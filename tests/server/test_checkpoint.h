@@ -6,7 +6,7 @@
 #include <cstdint>
 #include <string>
 
-#include "common/trajectory_windows.h"
+#include "common/model/trajectory_windows.h"
 
 namespace rtdiff::server::testing {
 

@@ -8,7 +8,7 @@
 #include <sstream>
 #include <thread>
 
-#include "common/checkpoint.h"
+#include "common/checkpoint/checkpoint.h"
 #include "tests/worker/fake_coordinator.h"
 #include "worker/coordinator_session.h"
 

@@ -2,7 +2,7 @@
 
 #include <gtest/gtest.h>
 
-#include "client/wire_format.h"
+#include "common/rpc/wire_format.h"
 
 namespace rtdiff {
 namespace {

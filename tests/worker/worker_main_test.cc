@@ -12,7 +12,7 @@
 #include <string>
 #include <vector>
 
-#include "common/child_process.h"
+#include "common/runtime/child_process.h"
 #include "tests/support/probes.h"
 #include "tests/worker/fake_coordinator.h"
 #include "worker/coordinator_session.h"
@@ -29,7 +29,7 @@ using testing::WaitFor;
 using testing::FakeCoordinator;
 using testing::FakeServer;
 
-const std::string kWorker = std::string(RTDIFF_BINARY_DIR) + "/bin/rtdiff-worker";
+const std::string kWorker = RTDIFF_WORKER_BINARY;
 
 // rtdiff-worker with `args`, its stderr in `stderr_path`.
 class WorkerProcess : public ChildProcess {

@@ -1,0 +1,219 @@
+#include "client/cli/dataset_commands.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <memory>
+#include <numeric>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "client/cli/cli_support.h"
+#include "common/data/d4rl_hdf5.h"
+#include "common/env/env_registry.h"
+#include "common/env/maze2d_dataset_generator.h"
+#include "common/analysis/simulator_correction.h"
+#include "common/base/status_macros.h"
+#include "common/data/synthetic_file.h"
+
+namespace rtdiff::cli {
+namespace {
+
+struct GenerateFlags {
+  std::string env;
+  int64_t steps = 0;  // 0 = the env's D4RL dataset size
+  uint64_t seed = 0;
+  double action_noise = 0.0;
+  std::string out;
+};
+
+absl::Status RunGenerate(const GenerateFlags& flags, bool steps_given) {
+  absl::StatusOr<EnvSpec> spec = FindEnvSpec(flags.env);
+  if (!spec.ok()) return AsUsageError(absl::InvalidArgumentError(
+      absl::StrCat("--env: ", spec.status().message())));
+  if (steps_given && flags.steps <= 0) {
+    return UsageError("--steps", absl::StrCat("must be > 0, got ", flags.steps));
+  }
+  if (!(flags.action_noise >= 0.0)) {
+    return UsageError("--action-noise", absl::StrCat("must be >= 0, got ", flags.action_noise));
+  }
+  RTDIFF_RETURN_IF_ERROR(CheckOutputPathWritable("--out", flags.out));
+
+  Maze2dGeneratorOptions options;
+  options.steps = steps_given ? flags.steps : spec->default_dataset_steps;
+  options.seed = flags.seed;
+  options.action_noise = flags.action_noise;
+  ProgressBar bar(absl::StrCat("generate ", spec->name), options.steps);
+  options.progress = [&bar](int64_t done, int64_t) { bar.Update(done); };
+  const auto start = std::chrono::steady_clock::now();
+  RTDIFF_ASSIGN_OR_RETURN(Dataset dataset, GenerateMaze2dDataset(*spec, options));
+  bar.Finish();
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  RTDIFF_RETURN_IF_ERROR(WriteD4rlFile(flags.out, dataset));
+  std::printf("wrote %s: %lld steps of %s, %zu episodes, generated in %.1f s\n",
+              flags.out.c_str(), static_cast<long long>(dataset.size()), spec->name.c_str(),
+              SplitEpisodes(dataset).size(), seconds);
+  return absl::OkStatus();
+}
+
+nlohmann::json StatsJson(const FloatMatrix& m) {
+  const ColumnStats s = ComputeColumnStats(m);
+  return {{"mean", s.mean}, {"std", s.std}, {"min", s.min}, {"max", s.max}};
+}
+
+void PrintStats(const char* name, const FloatMatrix& m) {
+  const ColumnStats s = ComputeColumnStats(m);
+  std::printf("%s:\n  %-4s %12s %12s %12s %12s\n", name, "dim", "mean", "std", "min", "max");
+  for (size_t c = 0; c < s.mean.size(); ++c) {
+    std::printf("  %-4zu %12.5g %12.5g %12.5g %12.5g\n", c, s.mean[c], s.std[c], s.min[c],
+                s.max[c]);
+  }
+}
+
+absl::Status RunInspect(const std::string& path, bool json) {
+  absl::StatusOr<Dataset> loaded = ReadD4rlFile(path);
+  if (!loaded.ok()) return loaded.status();
+  const Dataset& d = *loaded;
+  const std::vector<EpisodeRange> episodes = SplitEpisodes(d);
+  std::vector<int64_t> lengths;
+  for (const EpisodeRange& e : episodes) lengths.push_back(e.length());
+  const int64_t min_len = *std::min_element(lengths.begin(), lengths.end());
+  const int64_t max_len = *std::max_element(lengths.begin(), lengths.end());
+  const double mean_len =
+      static_cast<double>(std::accumulate(lengths.begin(), lengths.end(), int64_t{0})) /
+      static_cast<double>(lengths.size());
+  const double reward_sum = std::accumulate(d.rewards.begin(), d.rewards.end(), 0.0);
+  const int64_t terminals = std::count(d.terminals.begin(), d.terminals.end(), 1);
+  const int64_t timeouts = std::count(d.timeouts.begin(), d.timeouts.end(), 1);
+
+  nlohmann::json shapes;
+  shapes["observations"] = {d.observations.rows, d.observations.cols};
+  shapes["actions"] = {d.actions.rows, d.actions.cols};
+  shapes["rewards"] = {d.size()};
+  shapes["terminals"] = {d.size()};
+  shapes["timeouts"] = {d.size()};
+  if (!d.next_observations.empty()) {
+    shapes["next_observations"] = {d.next_observations.rows, d.next_observations.cols};
+  }
+  if (!d.goals.empty()) shapes["infos/goal"] = {d.goals.rows, d.goals.cols};
+  if (!d.qpos.empty()) shapes["infos/qpos"] = {d.qpos.rows, d.qpos.cols};
+  if (!d.qvel.empty()) shapes["infos/qvel"] = {d.qvel.rows, d.qvel.cols};
+
+  if (json) {
+    nlohmann::json out = {
+        {"file", path},
+        {"env_name", d.env_name},
+        {"num_steps", d.size()},
+        {"shapes", shapes},
+        {"episodes",
+         {{"count", episodes.size()},
+          {"min_length", min_len},
+          {"mean_length", mean_len},
+          {"max_length", max_len}}},
+        {"observations", StatsJson(d.observations)},
+        {"actions", StatsJson(d.actions)},
+        {"reward_sum", reward_sum},
+        {"terminals", terminals},
+        {"timeouts", timeouts},
+    };
+    std::printf("%s\n", out.dump().c_str());
+    return absl::OkStatus();
+  }
+  std::printf("%s: %lld steps%s%s\n", path.c_str(), static_cast<long long>(d.size()),
+              d.env_name.empty() ? "" : " of ", d.env_name.c_str());
+  for (const auto& [key, shape] : shapes.items()) {
+    const bool flag = key == "terminals" || key == "timeouts";
+    std::printf("  %-18s %-14s %s\n", key.c_str(), shape.dump().c_str(),
+                flag ? "bool" : "float32");
+  }
+  std::printf("episodes: %zu (length min %lld, mean %.1f, max %lld); terminals %lld, timeouts %lld\n",
+              episodes.size(), static_cast<long long>(min_len), mean_len,
+              static_cast<long long>(max_len), static_cast<long long>(terminals),
+              static_cast<long long>(timeouts));
+  PrintStats("observations", d.observations);
+  PrintStats("actions", d.actions);
+  std::printf("reward sum: %.6g (mean %.6g per step)\n", reward_sum,
+              reward_sum / static_cast<double>(d.size()));
+  return absl::OkStatus();
+}
+
+struct ResimulateFlags {
+  std::string synthetic;
+  std::string env;  // default: the file's env_name
+  std::string out;
+};
+
+// The diagnostic "simulator-corrected" copy of a synthetic file (simulator_correction.h).
+absl::Status RunResimulate(const ResimulateFlags& f) {
+  RTDIFF_RETURN_IF_ERROR(CheckOutputPathWritable("--out", f.out));
+  std::string file_env;
+  RTDIFF_ASSIGN_OR_RETURN(TransitionBatch batch, ReadSyntheticFile(f.synthetic, &file_env));
+  const std::string env_name = f.env.empty() ? file_env : f.env;
+  if (env_name.empty()) {
+    return UsageError("--env", absl::StrCat(f.synthetic, " does not name its environment; say "
+                                            "which one, e.g. --env maze2d-umaze"));
+  }
+  absl::StatusOr<EnvSpec> spec = FindEnvSpec(env_name);
+  if (!spec.ok()) {
+    return UsageError("--env", std::string(spec.status().message()));
+  }
+  absl::Status corrected = CorrectWithSimulator(*spec, &batch);
+  if (!corrected.ok()) {
+    return absl::Status(corrected.code(), absl::StrCat(f.synthetic, ": ", corrected.message()));
+  }
+  RTDIFF_RETURN_IF_ERROR(WriteSyntheticFile(f.out, spec->name, batch));
+  std::printf("wrote %s: %lld transitions of %s with s' from MuJoCo and rewards from %s's reward "
+              "function (diagnostic, not the paper's method)\n",
+              f.out.c_str(), static_cast<long long>(batch.size()), f.synthetic.c_str(),
+              spec->name.c_str());
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+void RegisterDatasetCommands(CLI::App& app, int* exit_code) {
+  CLI::App* dataset = app.add_subcommand("dataset", "Generate and inspect D4RL-format datasets");
+  dataset->require_subcommand(1);
+
+  auto gen_flags = std::make_shared<GenerateFlags>();
+  CLI::App* generate =
+      dataset->add_subcommand("generate", "Generate a Maze2D dataset with D4RL's procedure");
+  generate->add_option("--env", gen_flags->env, "Environment, e.g. maze2d-umaze")->required();
+  CLI::Option* steps = generate->add_option(
+      "--steps", gen_flags->steps, "Rows to generate (default: D4RL's size, 1M for umaze)");
+  generate->add_option("--seed", gen_flags->seed, "Random seed")->default_val(0);
+  generate->add_option("--action-noise", gen_flags->action_noise,
+                       "Std of Gaussian action noise (D4RL's noisy datasets: 0.5)")
+      ->default_val(0.0);
+  generate->add_option("--out", gen_flags->out, "Output HDF5 file")->required();
+  generate->callback([gen_flags, steps, exit_code] {
+    *exit_code = ReportAndExitCode(RunGenerate(*gen_flags, steps->count() > 0));
+  });
+
+  auto resim = std::make_shared<ResimulateFlags>();
+  CLI::App* resimulate = dataset->add_subcommand(
+      "resimulate",
+      "Diagnostic: keep each synthetic transition's (s, a), take s' from MuJoCo and r from the "
+      "env's reward of s");
+  resimulate->add_option("--synthetic", resim->synthetic, "Synthetic HDF5 file (rtdiff synthesize)")
+      ->required();
+  resimulate->add_option("--env", resim->env, "Environment (default: the file's env_name)");
+  resimulate->add_option("--out", resim->out, "Output HDF5 file")->required();
+  resimulate->callback(
+      [resim, exit_code] { *exit_code = ReportAndExitCode(RunResimulate(*resim)); });
+
+  auto inspect_path = std::make_shared<std::string>();
+  auto inspect_json = std::make_shared<bool>(false);
+  CLI::App* inspect = dataset->add_subcommand("inspect", "Summarise a D4RL-format HDF5 file");
+  inspect->add_option("file", *inspect_path, "HDF5 file")->required();
+  inspect->add_flag("--json", *inspect_json, "Print one JSON object");
+  inspect->callback([inspect_path, inspect_json, exit_code] {
+    *exit_code = ReportAndExitCode(RunInspect(*inspect_path, *inspect_json));
+  });
+}
+
+}  // namespace rtdiff::cli

@@ -1,0 +1,170 @@
+#include "client/cli/synthesize_command.h"
+
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include "absl/strings/str_cat.h"
+#include "client/cli/cli_support.h"
+#include "common/checkpoint/checkpoint.h"
+#include "common/runtime/compute_threads.h"
+#include "client/lib/synthesis_client.h"
+#include "common/synthesis/synthesizer.h"
+#include "common/data/synthetic_file.h"
+#include "common/base/status_macros.h"
+
+namespace rtdiff::cli {
+namespace {
+
+std::atomic<bool> g_cancel{false};
+extern "C" void HandleSynthesisInterrupt(int) { g_cancel.store(true); }
+
+struct SynthesizeFlags {
+  std::string model;
+  int64_t num_transitions = 0;
+  uint64_t seed = 0;
+  int64_t steps = 0;
+  bool no_ood = false;
+  double dis_m = 1.5;
+  bool no_noise_control = false;
+  int64_t noises_per_state = 8;
+  int64_t states_per_job = 32;
+  std::string rewards = "model";
+  int threads = 0;
+  std::string server;
+  double deadline_s = 3600;
+  std::string out;
+};
+
+// Remote mode: the same request through a coordinator; the file is the same as local mode's.
+absl::Status RunRemote(const SynthesizeFlags& f, const SynthesisOptions& options) {
+  if (!(f.deadline_s > 0)) {
+    return UsageError("--deadline", absl::StrCat("must be > 0 seconds, got ", f.deadline_s));
+  }
+  RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<SynthesisClient> client, SynthesisClient::Create(f.server));
+  absl::StatusOr<RemoteModelInfo> info = client->GetModel(f.model);
+  if (!info.ok()) {
+    return absl::Status(info.status().code(),
+                        absl::StrCat(f.server, ": ", info.status().message()));
+  }
+  RemoteSynthesisRequest request;
+  request.model = f.model;
+  request.num_transitions = f.num_transitions;
+  request.seed = f.seed;
+  request.options = options;
+  const auto start = std::chrono::steady_clock::now();
+  RemoteSynthesisSummary summary;
+  g_cancel.store(false);
+  auto previous = std::signal(SIGINT, HandleSynthesisInterrupt);
+  absl::StatusOr<TransitionBatch> batch = client->SynthesizeAll(
+      request, std::chrono::milliseconds(static_cast<int64_t>(f.deadline_s * 1000)), &summary,
+      &g_cancel);
+  std::signal(SIGINT, previous);
+  if (!batch.ok()) {
+    return absl::Status(batch.status().code(),
+                        absl::StrCat(f.server, ": ", batch.status().message()));
+  }
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  RTDIFF_RETURN_IF_ERROR(WriteSyntheticFile(f.out, info->env_name, *batch));
+  std::printf("wrote %s: %lld transitions from %lld trajectories via %s (%s, %lld jobs, %lld "
+              "retried, %lld cut by the OOD detector) in %.1f s (%.0f transitions/s)\n",
+              f.out.c_str(), static_cast<long long>(batch->size()),
+              static_cast<long long>(summary.trajectories), f.server.c_str(),
+              summary.model.c_str(), static_cast<long long>(summary.jobs),
+              static_cast<long long>(summary.jobs_retried),
+              static_cast<long long>(summary.truncated), seconds, batch->size() / seconds);
+  return absl::OkStatus();
+}
+
+absl::Status RunSynthesize(const SynthesizeFlags& f) {
+  if (f.num_transitions <= 0) {
+    return UsageError("--num-transitions", absl::StrCat("must be > 0, got ", f.num_transitions));
+  }
+  SynthesisOptions options;
+  options.sampling_steps = f.steps;
+  options.ood_truncation = !f.no_ood;
+  options.dis_m = f.dis_m;
+  options.noise_control = !f.no_noise_control;
+  options.noises_per_state = f.noises_per_state;
+  options.states_per_job = f.states_per_job;
+  absl::StatusOr<RewardSource> rewards = ParseRewardSource(f.rewards);
+  if (!rewards.ok()) return UsageError("--rewards", std::string(rewards.status().message()));
+  options.rewards = *rewards;
+  if (f.steps < 0) return UsageError("--steps", absl::StrCat("must be >= 1, got ", f.steps));
+  if (!(f.dis_m > 0)) return UsageError("--dis-m", absl::StrCat("must be > 0, got ", f.dis_m));
+  if (f.noises_per_state < 1) {
+    return UsageError("--noises-per-state", absl::StrCat("must be >= 1, got ", f.noises_per_state));
+  }
+  if (f.states_per_job < 1) {
+    return UsageError("--states-per-job", absl::StrCat("must be >= 1, got ", f.states_per_job));
+  }
+  RTDIFF_RETURN_IF_ERROR(CheckOutputPathWritable("--out", f.out));
+  if (!f.server.empty()) return RunRemote(f, options);
+  absl::Status threads = ConfigureComputeThreads(f.threads);
+  if (!threads.ok()) return UsageError("--threads", std::string(threads.message()));
+
+  RTDIFF_ASSIGN_OR_RETURN(Checkpoint checkpoint, LoadCheckpoint(f.model));
+  RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<Synthesizer> synthesizer,
+                          MakeSynthesizer(std::move(checkpoint), options));
+  ProgressBar bar("synthesize", f.num_transitions);
+  g_cancel.store(false);
+  auto previous = std::signal(SIGINT, HandleSynthesisInterrupt);
+  const auto start = std::chrono::steady_clock::now();
+  absl::StatusOr<TransitionBatch> batch = synthesizer->Synthesize(
+      f.num_transitions, f.seed, [&bar](int64_t done, int64_t) { bar.Update(done); }, &g_cancel);
+  std::signal(SIGINT, previous);
+  bar.Finish();
+  if (!batch.ok()) return batch.status();
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  RTDIFF_RETURN_IF_ERROR(WriteSyntheticFile(f.out, synthesizer->env_name(), *batch));
+  int64_t cut = 0;
+  double mean_length = 0;
+  for (const TrajectoryRecord& t : batch->trajectories) {
+    cut += t.cut_distance >= 0;
+    mean_length += static_cast<double>(t.length) / batch->trajectories.size();
+  }
+  std::printf("wrote %s: %lld transitions from %zu trajectories (mean length %.2f, %lld cut by "
+              "the OOD detector) in %.1f s (%.0f transitions/s)\n",
+              f.out.c_str(), static_cast<long long>(batch->size()), batch->trajectories.size(),
+              mean_length, static_cast<long long>(cut), seconds, batch->size() / seconds);
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+void RegisterSynthesizeCommand(CLI::App& app, int* exit_code) {
+  auto f = std::make_shared<SynthesizeFlags>();
+  CLI::App* cmd = app.add_subcommand("synthesize", "Generate synthetic transitions from a model");
+  cmd->add_option("--model", f->model,
+                  "Checkpoint directory, or with --server a model name (name or name@version)")
+      ->required();
+  cmd->add_option("--server", f->server, "Coordinator HOST:PORT: synthesize through the service");
+  cmd->add_option("--deadline", f->deadline_s, "Remote request deadline in seconds")
+      ->default_val(3600);
+  cmd->add_option("--num-transitions", f->num_transitions, "Exactly this many transitions")
+      ->required();
+  cmd->add_option("--seed", f->seed, "Request seed")->default_val(0);
+  cmd->add_option("--steps", f->steps, "Heun steps (default: the checkpoint's, 128)");
+  cmd->add_flag("--no-ood", f->no_ood, "Do not cut trajectories where they leave the data");
+  cmd->add_option("--dis-m", f->dis_m, "OOD cut threshold on d(s)")->default_val(1.5);
+  cmd->add_flag("--no-noise-control", f->no_noise_control, "Use i.i.d. initial noises");
+  cmd->add_option("--noises-per-state", f->noises_per_state, "Noises per initial state (n)")
+      ->default_val(8);
+  cmd->add_option("--states-per-job", f->states_per_job, "Initial states per job (K)")
+      ->default_val(32);
+  cmd->add_option("--rewards", f->rewards,
+                  "Rewards of the synthetic transitions: model (generated, the paper's way) | env "
+                  "(the environment's reward of each transition's s, as the dataset labels it)")
+      ->default_val("model");
+  cmd->add_option("--threads", f->threads,
+                  "Compute threads (default: cores; remote mode uses the workers' setting)")
+      ->default_val(0);
+  cmd->add_option("--out", f->out, "Output HDF5 file")->required();
+  cmd->callback([f, exit_code] { *exit_code = ReportAndExitCode(RunSynthesize(*f)); });
+}
+
+}  // namespace rtdiff::cli

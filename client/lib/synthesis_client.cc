@@ -1,0 +1,186 @@
+#include "client/lib/synthesis_client.h"
+
+#include <grpcpp/grpcpp.h>
+
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "common/rpc/wire_format.h"
+#include "common/base/status_macros.h"
+#include "rtdiff/v1/synthesis.grpc.pb.h"
+
+namespace rtdiff {
+namespace {
+
+RemoteModelInfo FromWire(const v1::ModelInfo& m) {
+  RemoteModelInfo info;
+  info.name = m.name();
+  info.version = m.version();
+  info.env_name = m.env_name();
+  info.direction = m.direction();
+  info.digest = m.digest();
+  info.horizon = m.horizon();
+  info.obs_dim = m.obs_dim();
+  info.action_dim = m.action_dim();
+  info.has_ood_detector = m.has_ood_detector();
+  return info;
+}
+
+void SetDeadline(grpc::ClientContext& context, std::chrono::milliseconds deadline) {
+  context.set_deadline(std::chrono::system_clock::now() + deadline);
+}
+
+}  // namespace
+
+struct SynthesisClient::Impl {
+  std::shared_ptr<grpc::Channel> channel;
+  std::unique_ptr<v1::SynthesisService::Stub> stub;
+};
+
+SynthesisClient::SynthesisClient(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+SynthesisClient::~SynthesisClient() = default;
+
+absl::StatusOr<std::unique_ptr<SynthesisClient>> SynthesisClient::Create(const std::string& target) {
+  if (target.empty()) return absl::InvalidArgumentError("server address is empty");
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(16 << 20);
+  auto impl = std::make_unique<Impl>();
+  impl->channel = grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args);
+  impl->stub = v1::SynthesisService::NewStub(impl->channel);
+  return std::unique_ptr<SynthesisClient>(new SynthesisClient(std::move(impl)));
+}
+
+absl::StatusOr<std::vector<RemoteModelInfo>> SynthesisClient::ListModels(
+    std::chrono::milliseconds deadline) {
+  grpc::ClientContext context;
+  SetDeadline(context, deadline);
+  v1::ListModelsResponse response;
+  RTDIFF_RETURN_IF_ERROR(
+      FromGrpcStatus(impl_->stub->ListModels(&context, v1::ListModelsRequest(), &response)));
+  std::vector<RemoteModelInfo> out;
+  for (const v1::ModelInfo& m : response.models()) out.push_back(FromWire(m));
+  return out;
+}
+
+absl::StatusOr<RemoteModelInfo> SynthesisClient::GetModel(const std::string& model,
+                                                          std::chrono::milliseconds deadline) {
+  grpc::ClientContext context;
+  SetDeadline(context, deadline);
+  v1::GetModelRequest request;
+  request.set_model(model);
+  v1::ModelInfo response;
+  RTDIFF_RETURN_IF_ERROR(FromGrpcStatus(impl_->stub->GetModel(&context, request, &response)));
+  return FromWire(response);
+}
+
+absl::StatusOr<RemoteSynthesisSummary> SynthesisClient::Synthesize(
+    const RemoteSynthesisRequest& request,
+    const std::function<absl::Status(const TransitionBatch&, int64_t)>& on_batch,
+    std::chrono::milliseconds deadline, const std::atomic<bool>* cancel) {
+  v1::SynthesizeRequest wire;
+  wire.set_model(request.model);
+  wire.set_num_transitions(request.num_transitions);
+  wire.set_seed(request.seed);
+  *wire.mutable_options() = ToWireOptions(request.options);
+  if (request.initial_states.rows > 0) {
+    v1::InitialStates* states = wire.mutable_initial_states();
+    states->set_rows(request.initial_states.rows);
+    states->set_obs_dim(request.initial_states.cols);
+    states->mutable_values()->Add(request.initial_states.data.begin(),
+                                  request.initial_states.data.end());
+    for (uint8_t t : request.initial_terminal) states->add_terminal(t != 0);
+  }
+  grpc::ClientContext context;
+  SetDeadline(context, deadline);
+  // A watcher turns `cancel` into TryCancel (the stream read blocks otherwise).
+  std::atomic<bool> done{false};
+  std::thread watcher;
+  if (cancel != nullptr) {
+    watcher = std::thread([&] {
+      while (!done.load()) {
+        if (cancel->load()) {
+          context.TryCancel();
+          return;
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      }
+    });
+  }
+  auto finish = [&](absl::StatusOr<RemoteSynthesisSummary> result) {
+    done.store(true);
+    if (watcher.joinable()) watcher.join();
+    return result;
+  };
+
+  std::unique_ptr<grpc::ClientReader<v1::SynthesizeResponse>> reader =
+      impl_->stub->Synthesize(&context, wire);
+  v1::SynthesizeResponse response;
+  int64_t received = 0;
+  bool have_summary = false;
+  RemoteSynthesisSummary summary;
+  absl::Status callback_status;
+  while (reader->Read(&response)) {
+    if (response.has_summary()) {
+      const v1::SynthesisSummary& s = response.summary();
+      summary.transitions = s.transitions();
+      summary.trajectories = s.trajectories();
+      summary.jobs = s.jobs();
+      summary.jobs_retried = s.jobs_retried();
+      summary.truncated = s.truncated_trajectories();
+      summary.length_histogram.assign(s.length_histogram().begin(), s.length_histogram().end());
+      summary.wall_seconds = s.wall_seconds();
+      summary.model = s.model();
+      have_summary = true;
+      continue;
+    }
+    TransitionBatch run;
+    callback_status = AppendWireBatch(response.batch(), received, &run);
+    if (callback_status.ok() && on_batch) callback_status = on_batch(run, received);
+    if (!callback_status.ok()) {
+      context.TryCancel();
+      break;
+    }
+    received += run.size();
+  }
+  const absl::Status status = FromGrpcStatus(reader->Finish());
+  if (!callback_status.ok()) return finish(callback_status);
+  if (!status.ok()) return finish(status);
+  if (!have_summary) return finish(absl::DataLossError("the stream ended without a summary"));
+  if (received != request.num_transitions || summary.transitions != received) {
+    return finish(absl::DataLossError(absl::StrCat("received ", received, " transitions, asked for ",
+                                                   request.num_transitions, "; summary says ",
+                                                   summary.transitions)));
+  }
+  return finish(summary);
+}
+
+absl::StatusOr<TransitionBatch> SynthesisClient::SynthesizeAll(
+    const RemoteSynthesisRequest& request, std::chrono::milliseconds deadline,
+    RemoteSynthesisSummary* summary, const std::atomic<bool>* cancel) {
+  TransitionBatch all;
+  auto collect = [&all](const TransitionBatch& run, int64_t offset) -> absl::Status {
+    if (all.size() == 0 && all.observations.cols == 0) {
+      all = TransitionBatch::Empty(run.observations.cols, run.actions.cols);
+    }
+    auto append = [](FloatMatrix& dst, const FloatMatrix& src) {
+      dst.data.insert(dst.data.end(), src.data.begin(), src.data.end());
+      dst.rows += src.rows;
+    };
+    append(all.observations, run.observations);
+    append(all.actions, run.actions);
+    append(all.next_observations, run.next_observations);
+    all.rewards.insert(all.rewards.end(), run.rewards.begin(), run.rewards.end());
+    all.terminals.insert(all.terminals.end(), run.terminals.begin(), run.terminals.end());
+    all.timeouts.insert(all.timeouts.end(), run.timeouts.begin(), run.timeouts.end());
+    for (TrajectoryRecord t : run.trajectories) {
+      t.first_transition += offset;
+      all.trajectories.push_back(t);
+    }
+    return absl::OkStatus();
+  };
+  RTDIFF_ASSIGN_OR_RETURN(RemoteSynthesisSummary s, Synthesize(request, collect, deadline, cancel));
+  if (summary != nullptr) *summary = s;
+  return all;
+}
+
+}  // namespace rtdiff

@@ -1,0 +1,81 @@
+// SynthesisClient: the C++ client of rtdiff.v1.SynthesisService (the coordinator).
+//
+// Every call carries a deadline. Errors come back as absl::Status with the server's code and
+// message (e.g. NOT_FOUND naming the model, INVALID_ARGUMENT naming the field).
+//
+// Thread-safety: a client may be used from several threads at once (one gRPC channel).
+#ifndef RTDIFF_CLIENT_LIB_SYNTHESIS_CLIENT_H_
+#define RTDIFF_CLIENT_LIB_SYNTHESIS_CLIENT_H_
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "common/synthesis/synthesis_options.h"
+#include "common/data/transition_batch.h"
+
+namespace rtdiff {
+
+struct RemoteModelInfo {
+  std::string name, version, env_name, direction, digest;
+  int64_t horizon = 0, obs_dim = 0, action_dim = 0;
+  bool has_ood_detector = false;
+};
+
+struct RemoteSynthesisRequest {
+  std::string model;  // "name" or "name@version"
+  int64_t num_transitions = 0;
+  uint64_t seed = 0;
+  SynthesisOptions options;
+  // Optional explicit initial states [rows, obs_dim] and their terminal flags.
+  FloatMatrix initial_states;
+  std::vector<uint8_t> initial_terminal;
+};
+
+struct RemoteSynthesisSummary {
+  int64_t transitions = 0, trajectories = 0, jobs = 0, jobs_retried = 0, truncated = 0;
+  std::vector<int64_t> length_histogram;
+  double wall_seconds = 0;
+  std::string model;  // name@version used
+};
+
+class SynthesisClient {
+ public:
+  // A client for the coordinator at `target` ("host:port"). Does not connect until the first call.
+  [[nodiscard]] static absl::StatusOr<std::unique_ptr<SynthesisClient>> Create(
+      const std::string& target);
+  ~SynthesisClient();
+
+  [[nodiscard]] absl::StatusOr<std::vector<RemoteModelInfo>> ListModels(
+      std::chrono::milliseconds deadline = std::chrono::seconds(30));
+  [[nodiscard]] absl::StatusOr<RemoteModelInfo> GetModel(
+      const std::string& model, std::chrono::milliseconds deadline = std::chrono::seconds(30));
+
+  // Streams a request. `on_batch` receives consecutive runs of transitions in stream order (their
+  // TrajectoryRecord.first_transition fields are stream positions); returning an error cancels the
+  // request. `cancel` (optional) cancels it when it becomes true. On success returns the summary;
+  // the stream is checked to hold exactly num_transitions transitions in order.
+  [[nodiscard]] absl::StatusOr<RemoteSynthesisSummary> Synthesize(
+      const RemoteSynthesisRequest& request,
+      const std::function<absl::Status(const TransitionBatch& run, int64_t stream_offset)>& on_batch,
+      std::chrono::milliseconds deadline, const std::atomic<bool>* cancel = nullptr);
+
+  // Convenience: the whole stream collected into one batch.
+  [[nodiscard]] absl::StatusOr<TransitionBatch> SynthesizeAll(
+      const RemoteSynthesisRequest& request, std::chrono::milliseconds deadline,
+      RemoteSynthesisSummary* summary = nullptr, const std::atomic<bool>* cancel = nullptr);
+
+ private:
+  struct Impl;
+  explicit SynthesisClient(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace rtdiff
+
+#endif  // RTDIFF_CLIENT_LIB_SYNTHESIS_CLIENT_H_

@@ -1,0 +1,5 @@
+# Judging synthetic data against its dataset (design §1.7): KS, correlations, model error against
+# the real simulator, transition types, trajectory lengths; simulator correction. Torch-free header.
+rtdiff_cc_library(NAME rtdiff_analysis
+  SRCS synthesis_analysis.cc simulator_correction.cc
+  PUBLIC_DEPS rtdiff::synthesis rtdiff::env)

@@ -1,0 +1,28 @@
+// Files written so that a crash leaves either the old or the new contents: write, fsync, close,
+// and fsync of the directory after a rename. Shared by the checkpoint writer and its tests.
+//
+// Thread-safety: reentrant functions.
+#ifndef RTDIFF_COMMON_BASE_DURABLE_FILE_H_
+#define RTDIFF_COMMON_BASE_DURABLE_FILE_H_
+
+#include <string>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+
+namespace rtdiff {
+
+// errno as a Status whose message is "<path>: <what>: <strerror>".
+absl::Status IoError(const std::string& path, const std::string& what, int err);
+
+// Creates or truncates `path`, writes `bytes`, fsyncs and closes it. The error names the path.
+[[nodiscard]] absl::Status WriteFileDurably(const std::string& path, const std::string& bytes);
+// fsync of a file written by someone else (e.g. LibTorch) or of a directory (to persist renames).
+[[nodiscard]] absl::Status SyncPath(const std::string& path, bool directory);
+// The whole file; NOT_FOUND naming `path` when it does not exist, FAILED_PRECONDITION when it
+// cannot be opened or read.
+[[nodiscard]] absl::StatusOr<std::string> ReadFileBytes(const std::string& path);
+
+}  // namespace rtdiff
+
+#endif  // RTDIFF_COMMON_BASE_DURABLE_FILE_H_

@@ -1,0 +1,10 @@
+# Checkpoint directories (manifest, weights, state pool, loss log), verified by sha256: the
+# torch-free manifest part (the coordinator's), then the part that saves and loads the weights.
+rtdiff_cc_library(NAME rtdiff_checkpoint_manifest
+  SRCS checkpoint_manifest.cc
+  PUBLIC_DEPS rtdiff::model
+  DEPS nlohmann_json::nlohmann_json)
+
+rtdiff_cc_library(NAME rtdiff_checkpoint
+  SRCS checkpoint.cc
+  PUBLIC_DEPS rtdiff::checkpoint_manifest rtdiff::diffusion)

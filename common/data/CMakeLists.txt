@@ -1,0 +1,10 @@
+# Datasets and transition batches (no HDF5: the coordinator links this part), then their files:
+# D4RL-layout HDF5 datasets and synthetic transition files.
+rtdiff_cc_library(NAME rtdiff_data
+  SRCS dataset.cc transition_batch.cc
+  PUBLIC_DEPS rtdiff::base)
+
+rtdiff_cc_library(NAME rtdiff_hdf5
+  SRCS d4rl_hdf5.cc synthetic_file.cc
+  PUBLIC_DEPS rtdiff::data
+  DEPS hdf5::hdf5_cpp hdf5::hdf5)

@@ -1,0 +1,763 @@
+#include "common/data/d4rl_hdf5.h"
+
+#include <H5Cpp.h>
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstdint>
+#include <cstring>
+#include <exception>
+#include <filesystem>
+#include <limits>
+#include <mutex>
+#include <new>
+#include <optional>
+#include <string>
+#include <system_error>
+#include <utility>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "common/base/status_macros.h"
+
+namespace rtdiff {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr char kEnvNameAttribute[] = "env_name";
+
+// Target bytes per chunk: 256 KiB keeps chunks well inside HDF5's default 1 MiB chunk cache
+// while giving ~60 chunks for a 1M x 4 float32 array.
+constexpr size_t kChunkBytes = 256 * 1024;
+constexpr int kGzipLevel = 4;
+// Arrays larger than this many elements are refused before allocating (16 GiB of float32).
+constexpr uint64_t kMaxElements = uint64_t{1} << 32;
+
+// HDF5's thread-safe build only covers the C library; its C++ wrapper is not thread-safe. Every
+// call into HDF5 from this module holds this lock.
+std::mutex& Hdf5Mutex() {
+  static std::mutex* mutex = new std::mutex;
+  return *mutex;
+}
+
+// Turns off HDF5's automatic error printing for the current thread (like
+// H5::Exception::dontPrint()) and restores the previous handler on destruction.
+class ScopedSilenceHdf5 {
+ public:
+  ScopedSilenceHdf5() {
+    if (H5Eget_auto2(H5E_DEFAULT, &func_, &data_) < 0) {
+      func_ = nullptr;
+      data_ = nullptr;
+    }
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  }
+  ~ScopedSilenceHdf5() { H5Eset_auto2(H5E_DEFAULT, func_, data_); }
+  ScopedSilenceHdf5(const ScopedSilenceHdf5&) = delete;
+  ScopedSilenceHdf5& operator=(const ScopedSilenceHdf5&) = delete;
+
+ private:
+  H5E_auto2_t func_ = nullptr;
+  void* data_ = nullptr;
+};
+
+herr_t CollectErrorDesc(unsigned /*n*/, const H5E_error2_t* err, void* client_data) {
+  auto* out = static_cast<std::vector<std::string>*>(client_data);
+  if (err != nullptr && err->desc != nullptr && err->desc[0] != '\0') out->push_back(err->desc);
+  return 0;
+}
+
+// The most specific message on the current thread's HDF5 error stack (e.g. "truncated file:
+// eof = 1024, ..."), falling back to the C++ exception's own text. Call it first thing in a catch
+// block: the next HDF5 API call clears the stack.
+std::string Hdf5Detail(const H5::Exception& e) {
+  std::vector<std::string> descs;
+  H5Ewalk2(H5E_DEFAULT, H5E_WALK_UPWARD, CollectErrorDesc, &descs);
+  if (!descs.empty()) return descs.front();
+  std::string msg = e.getDetailMsg();
+  return msg.empty() ? std::string("unknown HDF5 error") : msg;
+}
+
+std::string ShapeString(const std::vector<hsize_t>& dims) {
+  return absl::StrCat("[", absl::StrJoin(dims, ", "), "]");
+}
+
+const char* TypeClassName(H5T_class_t c) {
+  switch (c) {
+    case H5T_INTEGER:
+      return "integer";
+    case H5T_FLOAT:
+      return "float";
+    case H5T_TIME:
+      return "time";
+    case H5T_STRING:
+      return "string";
+    case H5T_BITFIELD:
+      return "bitfield";
+    case H5T_OPAQUE:
+      return "opaque";
+    case H5T_COMPOUND:
+      return "compound";
+    case H5T_REFERENCE:
+      return "reference";
+    case H5T_ENUM:
+      return "enum";
+    case H5T_VLEN:
+      return "variable-length";
+    case H5T_ARRAY:
+      return "array";
+    default:
+      return "unknown";
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Reading.
+
+// What a key must look like.
+enum class Shape {
+  kMatrix,  // [N, d]
+  kVector,  // [N] or [N, 1]
+};
+
+struct KeySpec {
+  const char* key;
+  Shape shape;
+  const char* expected;  // human-readable expected shape, e.g. "[N, obs_dim]"
+};
+
+class FileReader {
+ public:
+  // `current_key` receives the key being worked on, for messages about HDF5 exceptions.
+  FileReader(const std::string& path, H5::H5File& file, std::string* current_key)
+      : path_(path), file_(file), current_key_(*current_key) {}
+
+  // Opens `spec.key`. Returns nullopt if the key is absent and not required.
+  absl::StatusOr<std::optional<H5::DataSet>> Open(const KeySpec& spec, bool required) {
+    current_key_ = spec.key;
+    const std::string key = spec.key;
+    const size_t slash = key.find('/');
+    if (slash != std::string::npos) {
+      // Check the parent group first: nameExists("a/b") fails when "a" is missing.
+      const std::string parent = key.substr(0, slash);
+      if (!file_.nameExists(parent)) return MissingOrAbsent(spec, required);
+      if (file_.childObjType(parent) != H5O_TYPE_GROUP) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            path_, ": key '", parent, "' is not a group, expected a group holding '", key, "'"));
+      }
+    }
+    if (!file_.nameExists(key)) return MissingOrAbsent(spec, required);
+    const H5O_type_t type = file_.childObjType(key);
+    if (type != H5O_TYPE_DATASET) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          path_, ": key '", key, "' is a ", type == H5O_TYPE_GROUP ? "group" : "named datatype",
+          ", expected a dataset of shape ", spec.expected));
+    }
+    return std::optional<H5::DataSet>(file_.openDataSet(key));
+  }
+
+  // Reads a float array (any float or integer storage type) converted to float32.
+  absl::Status ReadFloats(const KeySpec& spec, const H5::DataSet& ds, FloatMatrix* out) {
+    current_key_ = spec.key;
+    const H5T_class_t cls = ds.getTypeClass();
+    if (cls != H5T_FLOAT && cls != H5T_INTEGER) {
+      return absl::InvalidArgumentError(absl::StrCat(path_, ": key '", spec.key, "' has type ",
+                                                     TypeClassName(cls),
+                                                     ", expected a float or integer type"));
+    }
+    int64_t rows = 0;
+    int64_t cols = 0;
+    RTDIFF_RETURN_IF_ERROR(CheckShape(spec, ds, &rows, &cols));
+    *out = FloatMatrix(rows, cols);
+    if (!out->data.empty()) ds.read(out->data.data(), H5::PredType::NATIVE_FLOAT);
+    return absl::OkStatus();
+  }
+
+  // Reads a [N] float array.
+  absl::Status ReadFloatVector(const KeySpec& spec, const H5::DataSet& ds,
+                               std::vector<float>* out) {
+    FloatMatrix m;
+    RTDIFF_RETURN_IF_ERROR(ReadFloats(spec, ds, &m));
+    *out = std::move(m.data);
+    return absl::OkStatus();
+  }
+
+  // Reads a [N] flag array stored as an h5py bool (enum), an integer or a float type; every
+  // value must be 0 or 1.
+  absl::Status ReadFlags(const KeySpec& spec, const H5::DataSet& ds, std::vector<uint8_t>* out) {
+    current_key_ = spec.key;
+    int64_t rows = 0;
+    int64_t cols = 0;
+    RTDIFF_RETURN_IF_ERROR(CheckShape(spec, ds, &rows, &cols));
+    const size_t n = static_cast<size_t>(rows);
+    std::vector<int64_t> values(n, 0);
+    const H5T_class_t cls = ds.getTypeClass();
+    if (cls == H5T_INTEGER) {
+      if (n > 0) ds.read(values.data(), H5::PredType::NATIVE_INT64);
+    } else if (cls == H5T_FLOAT) {
+      std::vector<double> d(n, 0.0);
+      if (n > 0) ds.read(d.data(), H5::PredType::NATIVE_DOUBLE);
+      for (size_t i = 0; i < n; ++i) {
+        if (d[i] != 0.0 && d[i] != 1.0) {
+          return absl::InvalidArgumentError(absl::StrCat(path_, ": key '", spec.key, "' holds ",
+                                                         d[i], " at row ", i, ", expected 0 or 1"));
+        }
+        values[i] = d[i] == 1.0 ? 1 : 0;
+      }
+    } else if (cls == H5T_ENUM) {
+      RTDIFF_RETURN_IF_ERROR(ReadEnumRaw(spec, ds, &values));
+    } else {
+      return absl::InvalidArgumentError(
+          absl::StrCat(path_, ": key '", spec.key, "' has type ", TypeClassName(cls),
+                       ", expected bool (HDF5 enum {FALSE=0, TRUE=1}), integer or float"));
+    }
+    out->assign(n, 0);
+    for (size_t i = 0; i < n; ++i) {
+      if (values[i] != 0 && values[i] != 1) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            path_, ": key '", spec.key, "' holds ", values[i], " at row ", i, ", expected 0 or 1"));
+      }
+      (*out)[i] = static_cast<uint8_t>(values[i]);
+    }
+    return absl::OkStatus();
+  }
+
+ private:
+  // nullopt for an absent optional key, an error for an absent required one.
+  absl::StatusOr<std::optional<H5::DataSet>> MissingOrAbsent(const KeySpec& spec,
+                                                             bool required) const {
+    if (!required) return std::optional<H5::DataSet>();
+    return absl::InvalidArgumentError(absl::StrCat(path_, ": required key '", spec.key,
+                                                   "' is missing, expected a dataset of shape ",
+                                                   spec.expected));
+  }
+
+  // Checks rank/shape against `spec` and the element count against kMaxElements.
+  absl::Status CheckShape(const KeySpec& spec, const H5::DataSet& ds, int64_t* rows,
+                          int64_t* cols) const {
+    const H5::DataSpace space = ds.getSpace();
+    if (space.getSimpleExtentType() == H5S_NULL) {
+      return absl::InvalidArgumentError(absl::StrCat(path_, ": key '", spec.key,
+                                                     "' has an empty (null) dataspace, expected ",
+                                                     "shape ", spec.expected));
+    }
+    const int rank = space.getSimpleExtentNdims();
+    std::vector<hsize_t> dims(static_cast<size_t>(std::max(rank, 0)), 0);
+    if (rank > 0) space.getSimpleExtentDims(dims.data());
+    const std::string got = ShapeString(dims);
+    if (spec.shape == Shape::kMatrix) {
+      if (rank != 2) {
+        return absl::InvalidArgumentError(absl::StrCat(path_, ": key '", spec.key, "' has rank ",
+                                                       rank, ", expected 2 (shape ", spec.expected,
+                                                       ", got ", got, ")"));
+      }
+    } else if (rank != 1 && !(rank == 2 && dims[1] == 1)) {
+      return absl::InvalidArgumentError(absl::StrCat(path_, ": key '", spec.key, "' has rank ",
+                                                     rank, " (shape ", got, "), expected 1 (shape ",
+                                                     spec.expected, ") or 2 with one column"));
+    }
+    const uint64_t r = dims[0];
+    const uint64_t c = rank == 2 ? dims[1] : 1;
+    if (r > kMaxElements || c > kMaxElements || (c != 0 && r > kMaxElements / c)) {
+      return absl::ResourceExhaustedError(absl::StrCat(path_, ": key '", spec.key, "' has shape ",
+                                                       got, ", more than ", kMaxElements,
+                                                       " elements"));
+    }
+    *rows = static_cast<int64_t>(r);
+    *cols = spec.shape == Shape::kMatrix ? static_cast<int64_t>(c) : 1;
+    return absl::OkStatus();
+  }
+
+  // HDF5 has no enum -> integer conversion, so enums are read in their native enum type
+  // (values unchanged) and the raw base-type integers are decoded here.
+  absl::Status ReadEnumRaw(const KeySpec& spec, const H5::DataSet& ds,
+                           std::vector<int64_t>* values) const {
+    const H5::EnumType file_type = ds.getEnumType();
+    const hid_t native_id = H5Tget_native_type(file_type.getId(), H5T_DIR_ASCEND);
+    if (native_id < 0) {
+      throw H5::DataTypeIException("H5Tget_native_type", "no native type for enum");
+    }
+    const H5::EnumType mem_type(native_id);  // takes ownership of native_id
+    const H5::DataType base = mem_type.getSuper();
+    if (base.getClass() != H5T_INTEGER) {
+      return absl::InvalidArgumentError(absl::StrCat(path_, ": key '", spec.key,
+                                                     "' is an enum over a non-integer type, "
+                                                     "expected bool (enum {FALSE=0, TRUE=1})"));
+    }
+    const size_t size = base.getSize();
+    const bool is_signed = H5Tget_sign(base.getId()) == H5T_SGN_2;
+    if (size != 1 && size != 2 && size != 4 && size != 8) {
+      return absl::InvalidArgumentError(absl::StrCat(path_, ": key '", spec.key,
+                                                     "' is an enum over a ", size,
+                                                     "-byte integer, expected 1, 2, 4 or 8"));
+    }
+    const size_t n = values->size();
+    if (n == 0) return absl::OkStatus();
+    std::vector<unsigned char> raw(n * size);
+    ds.read(raw.data(), mem_type);
+    for (size_t i = 0; i < n; ++i) {
+      const unsigned char* p = raw.data() + i * size;
+      int64_t v = 0;
+      switch (size) {
+        case 1: {
+          int8_t s;
+          uint8_t u;
+          std::memcpy(&s, p, 1);
+          std::memcpy(&u, p, 1);
+          v = is_signed ? s : u;
+          break;
+        }
+        case 2: {
+          int16_t s;
+          uint16_t u;
+          std::memcpy(&s, p, 2);
+          std::memcpy(&u, p, 2);
+          v = is_signed ? s : u;
+          break;
+        }
+        case 4: {
+          int32_t s;
+          uint32_t u;
+          std::memcpy(&s, p, 4);
+          std::memcpy(&u, p, 4);
+          v = is_signed ? int64_t{s} : int64_t{u};
+          break;
+        }
+        default: {
+          int64_t s;
+          uint64_t u;
+          std::memcpy(&s, p, 8);
+          std::memcpy(&u, p, 8);
+          // An unsigned value above INT64_MAX is not 0/1 either way; clamp it.
+          v = is_signed ? s : static_cast<int64_t>(std::min<uint64_t>(u, INT64_MAX));
+          break;
+        }
+      }
+      (*values)[i] = v;
+    }
+    return absl::OkStatus();
+  }
+
+  const std::string& path_;
+  H5::H5File& file_;
+  std::string& current_key_;
+};
+
+constexpr KeySpec kObservations{"observations", Shape::kMatrix, "[N, obs_dim]"};
+constexpr KeySpec kActions{"actions", Shape::kMatrix, "[N, action_dim]"};
+constexpr KeySpec kRewards{"rewards", Shape::kVector, "[N]"};
+constexpr KeySpec kTerminals{"terminals", Shape::kVector, "[N]"};
+constexpr KeySpec kTimeouts{"timeouts", Shape::kVector, "[N]"};
+constexpr KeySpec kNextObservations{"next_observations", Shape::kMatrix, "[N, obs_dim]"};
+constexpr KeySpec kGoal{"infos/goal", Shape::kMatrix, "[N, goal_dim]"};
+constexpr KeySpec kQpos{"infos/qpos", Shape::kMatrix, "[N, nq]"};
+constexpr KeySpec kQvel{"infos/qvel", Shape::kMatrix, "[N, nv]"};
+
+// Reads an optional matrix key into `out` (left empty when absent).
+absl::Status ReadOptionalMatrix(FileReader& reader, const KeySpec& spec, FloatMatrix* out) {
+  RTDIFF_ASSIGN_OR_RETURN(std::optional<H5::DataSet> ds, reader.Open(spec, /*required=*/false));
+  if (!ds.has_value()) return absl::OkStatus();
+  return reader.ReadFloats(spec, *ds, out);
+}
+
+absl::Status ReadAllKeys(FileReader& reader, Dataset* d) {
+  RTDIFF_ASSIGN_OR_RETURN(std::optional<H5::DataSet> obs, reader.Open(kObservations, true));
+  RTDIFF_ASSIGN_OR_RETURN(std::optional<H5::DataSet> act, reader.Open(kActions, true));
+  RTDIFF_ASSIGN_OR_RETURN(std::optional<H5::DataSet> rew, reader.Open(kRewards, true));
+  RTDIFF_ASSIGN_OR_RETURN(std::optional<H5::DataSet> term, reader.Open(kTerminals, true));
+  RTDIFF_RETURN_IF_ERROR(reader.ReadFloats(kObservations, *obs, &d->observations));
+  RTDIFF_RETURN_IF_ERROR(reader.ReadFloats(kActions, *act, &d->actions));
+  RTDIFF_RETURN_IF_ERROR(reader.ReadFloatVector(kRewards, *rew, &d->rewards));
+  RTDIFF_RETURN_IF_ERROR(reader.ReadFlags(kTerminals, *term, &d->terminals));
+  RTDIFF_ASSIGN_OR_RETURN(std::optional<H5::DataSet> timeouts, reader.Open(kTimeouts, false));
+  if (timeouts.has_value()) {
+    RTDIFF_RETURN_IF_ERROR(reader.ReadFlags(kTimeouts, *timeouts, &d->timeouts));
+  } else {
+    // Old D4RL files have no timeouts key; they mean "no time-limit truncations".
+    d->timeouts.assign(d->terminals.size(), 0);
+  }
+  RTDIFF_RETURN_IF_ERROR(ReadOptionalMatrix(reader, kNextObservations, &d->next_observations));
+  RTDIFF_RETURN_IF_ERROR(ReadOptionalMatrix(reader, kGoal, &d->goals));
+  RTDIFF_RETURN_IF_ERROR(ReadOptionalMatrix(reader, kQpos, &d->qpos));
+  RTDIFF_RETURN_IF_ERROR(ReadOptionalMatrix(reader, kQvel, &d->qvel));
+  return absl::OkStatus();
+}
+
+// Checks that `path` is an existing, readable, non-empty regular file.
+absl::Status CheckReadablePath(const std::string& path) {
+  std::error_code ec;
+  const fs::file_status st = fs::status(path, ec);
+  if (ec || !fs::exists(st)) {
+    if (!ec || ec == std::errc::no_such_file_or_directory) {
+      return absl::NotFoundError(absl::StrCat(path, ": no such file"));
+    }
+    return absl::InvalidArgumentError(absl::StrCat(path, ": cannot stat: ", ec.message()));
+  }
+  if (fs::is_directory(st)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": is a directory, expected an HDF5 file"));
+  }
+  if (!fs::is_regular_file(st)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": is not a regular file, expected an HDF5 file"));
+  }
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": cannot open for reading: ", std::strerror(errno)));
+  }
+  ::close(fd);
+  if (fs::file_size(path, ec) == 0 && !ec) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": file is empty (0 bytes), expected an HDF5 file"));
+  }
+  return absl::OkStatus();
+}
+
+// The root attribute `env_name`, or "" when absent or not a string. Throws H5::Exception.
+std::string ReadEnvNameAttribute(H5::H5File& file) {
+  H5::Group root = file.openGroup("/");
+  if (!root.attrExists(kEnvNameAttribute)) return "";
+  H5::Attribute attr = root.openAttribute(kEnvNameAttribute);
+  if (attr.getTypeClass() != H5T_STRING) return "";
+  std::string value;
+  attr.read(attr.getStrType(), value);
+  return value;
+}
+
+absl::StatusOr<Dataset> ReadLocked(const std::string& path) {
+  RTDIFF_RETURN_IF_ERROR(CheckReadablePath(path));
+  ScopedSilenceHdf5 silence;
+  bool opened = false;
+  std::string key;
+  try {
+    if (!H5::H5File::isHdf5(path)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ": not an HDF5 file (no HDF5 signature found)"));
+    }
+    H5::H5File file(path, H5F_ACC_RDONLY);
+    opened = true;
+    Dataset d;
+    FileReader reader(path, file, &key);
+    RTDIFF_RETURN_IF_ERROR(ReadAllKeys(reader, &d));
+    key = "env_name";
+    d.env_name = ReadEnvNameAttribute(file);
+    key.clear();
+    file.close();
+    RTDIFF_RETURN_IF_ERROR(ValidateDataset(d, path));
+    return d;
+  } catch (const H5::Exception& e) {
+    const std::string detail = Hdf5Detail(e);
+    if (!opened) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ": cannot open as an HDF5 file (truncated or corrupt?): ", detail));
+    }
+    return absl::InvalidArgumentError(absl::StrCat(path, ": cannot read ",
+                                                   key.empty() ? "file" : "key '" + key + "'",
+                                                   " (file truncated or corrupt?): ", detail));
+  } catch (const std::bad_alloc&) {
+    return absl::ResourceExhaustedError(
+        absl::StrCat(path, ": out of memory reading ", key.empty() ? "file" : "key '" + key + "'"));
+  } catch (const std::exception& e) {
+    return absl::InternalError(absl::StrCat(
+        path, ": error reading ", key.empty() ? "file" : "key '" + key + "'", ": ", e.what()));
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Writing.
+
+hsize_t ChunkRows(hsize_t rows, hsize_t row_bytes) {
+  const hsize_t target = std::max<hsize_t>(1, kChunkBytes / std::max<hsize_t>(row_bytes, 1));
+  return std::max<hsize_t>(1, std::min(rows, target));
+}
+
+H5::DSetCreatPropList CompressedChunks(int rank, const hsize_t* dims, size_t elem_size) {
+  H5::DSetCreatPropList props;
+  hsize_t chunk[2] = {0, rank == 2 ? dims[1] : 1};
+  chunk[0] = ChunkRows(dims[0], chunk[1] * elem_size);
+  props.setChunk(rank, chunk);
+  props.setShuffle();
+  props.setDeflate(kGzipLevel);
+  return props;
+}
+
+// Writes `data` ([rows] when rank == 1, else [rows, cols]) as float32 `name` under `loc`.
+void WriteFloats(H5::Group& loc, const std::string& name, const float* data, int64_t rows,
+                 int64_t cols, int rank) {
+  const hsize_t dims[2] = {static_cast<hsize_t>(rows), static_cast<hsize_t>(cols)};
+  const H5::DataSpace space(rank, dims);
+  const H5::DSetCreatPropList props = CompressedChunks(rank, dims, sizeof(float));
+  H5::DataSet ds = loc.createDataSet(name, H5::PredType::IEEE_F32LE, space, props);
+  ds.write(data, H5::PredType::NATIVE_FLOAT);
+}
+
+void WriteMatrix(H5::Group& loc, const std::string& name, const FloatMatrix& m) {
+  WriteFloats(loc, name, m.data.data(), m.rows, m.cols, 2);
+}
+
+// h5py's bool: enum {FALSE=0, TRUE=1} over int8.
+H5::EnumType H5pyBoolType() {
+  H5::EnumType type(H5::PredType::NATIVE_INT8);
+  int8_t value = 0;
+  type.insert("FALSE", &value);
+  value = 1;
+  type.insert("TRUE", &value);
+  return type;
+}
+
+void WriteFlags(H5::Group& loc, const std::string& name, const std::vector<uint8_t>& flags) {
+  const hsize_t dims[1] = {static_cast<hsize_t>(flags.size())};
+  const H5::DataSpace space(1, dims);
+  const H5::DSetCreatPropList props = CompressedChunks(1, dims, 1);
+  const H5::EnumType type = H5pyBoolType();
+  H5::DataSet ds = loc.createDataSet(name, type, space, props);
+  // The values are validated 0/1, so the uint8 bytes are already valid int8 enum values.
+  ds.write(flags.data(), type);
+}
+
+void WriteAuxiliary(H5::H5File& file, const AuxiliaryArray& a) {
+  const size_t slash = a.key.find('/');
+  H5::Group parent = file.openGroup("/");
+  std::string name = a.key;
+  if (slash != std::string::npos) {
+    const std::string group = a.key.substr(0, slash);
+    parent = file.nameExists(group) ? file.openGroup(group) : file.createGroup(group);
+    name = a.key.substr(slash + 1);
+  }
+  const bool is_int = a.type == AuxiliaryArray::Type::kInt64;
+  const hsize_t dims[1] = {static_cast<hsize_t>(is_int ? a.ints.size() : a.floats.size())};
+  const H5::DataSpace space(1, dims);
+  if (dims[0] == 0) {
+    parent.createDataSet(name, is_int ? H5::PredType::STD_I64LE : H5::PredType::IEEE_F32LE, space);
+    return;
+  }
+  const H5::DSetCreatPropList props = CompressedChunks(1, dims, is_int ? 8 : 4);
+  if (is_int) {
+    H5::DataSet ds = parent.createDataSet(name, H5::PredType::STD_I64LE, space, props);
+    ds.write(a.ints.data(), H5::PredType::NATIVE_INT64);
+  } else {
+    H5::DataSet ds = parent.createDataSet(name, H5::PredType::IEEE_F32LE, space, props);
+    ds.write(a.floats.data(), H5::PredType::NATIVE_FLOAT);
+  }
+}
+
+absl::Status ValidateAuxiliary(const std::string& path, const std::vector<AuxiliaryArray>& aux) {
+  static const char* kReserved[] = {"observations", "actions", "rewards", "terminals", "timeouts",
+                                    "next_observations", "infos"};
+  std::vector<std::string> seen;
+  for (const AuxiliaryArray& a : aux) {
+    const size_t slash = a.key.find('/');
+    const std::string top = a.key.substr(0, slash);
+    bool bad = a.key.empty() || top.empty() ||
+               (slash != std::string::npos &&
+                (slash + 1 == a.key.size() || a.key.find('/', slash + 1) != std::string::npos));
+    for (const char* r : kReserved) bad |= top == r;
+    for (const std::string& k : seen) bad |= k == a.key || k == top || a.key == k.substr(0, k.find('/'));
+    if (bad) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          path, ": auxiliary key '", a.key,
+          "' is empty, repeated, nested too deep, or clashes with a D4RL key"));
+    }
+    seen.push_back(a.key);
+  }
+  return absl::OkStatus();
+}
+
+// Writes the whole file at `tmp` and closes it. Throws H5::Exception on HDF5 errors.
+void WriteEnvNameAttribute(H5::Group& root, const std::string& env_name) {
+  const H5::StrType type(H5::PredType::C_S1, H5T_VARIABLE);
+  H5::Attribute attr = root.createAttribute(kEnvNameAttribute, type, H5::DataSpace(H5S_SCALAR));
+  const char* value = env_name.c_str();
+  attr.write(type, &value);
+}
+
+void WriteAllKeys(const std::string& tmp, const Dataset& d, const std::vector<AuxiliaryArray>& aux,
+                  std::string* key) {
+  *key = "";
+  H5::H5File file(tmp, H5F_ACC_TRUNC);
+  H5::Group root = file.openGroup("/");
+  *key = "observations";
+  WriteMatrix(root, "observations", d.observations);
+  *key = "actions";
+  WriteMatrix(root, "actions", d.actions);
+  *key = "rewards";
+  WriteFloats(root, "rewards", d.rewards.data(), static_cast<int64_t>(d.rewards.size()), 1, 1);
+  *key = "terminals";
+  WriteFlags(root, "terminals", d.terminals);
+  *key = "timeouts";
+  WriteFlags(root, "timeouts", d.timeouts);
+  if (!d.next_observations.empty()) {
+    *key = "next_observations";
+    WriteMatrix(root, "next_observations", d.next_observations);
+  }
+  if (!d.goals.empty() || !d.qpos.empty() || !d.qvel.empty()) {
+    *key = "infos";
+    H5::Group infos = file.createGroup("infos");
+    if (!d.goals.empty()) {
+      *key = "infos/goal";
+      WriteMatrix(infos, "goal", d.goals);
+    }
+    if (!d.qpos.empty()) {
+      *key = "infos/qpos";
+      WriteMatrix(infos, "qpos", d.qpos);
+    }
+    if (!d.qvel.empty()) {
+      *key = "infos/qvel";
+      WriteMatrix(infos, "qvel", d.qvel);
+    }
+  }
+  if (!d.env_name.empty()) {
+    *key = "env_name";
+    WriteEnvNameAttribute(root, d.env_name);
+  }
+  for (const AuxiliaryArray& a : aux) {
+    *key = a.key;
+    WriteAuxiliary(file, a);
+  }
+  *key = "";
+  root.close();
+  file.close();
+}
+
+absl::Status FsyncPath(const std::string& p, int flags) {
+  const int fd = ::open(p.c_str(), flags | O_CLOEXEC);
+  if (fd < 0) return absl::InternalError(absl::StrCat(p, ": cannot open: ", std::strerror(errno)));
+  const int rc = ::fsync(fd);
+  const int err = errno;
+  ::close(fd);
+  if (rc != 0) return absl::InternalError(absl::StrCat(p, ": fsync failed: ", std::strerror(err)));
+  return absl::OkStatus();
+}
+
+// Checks that the directory `path` would be written into exists and is writable.
+absl::Status CheckWritableDirectory(const std::string& path, std::string* dir) {
+  const fs::path parent = fs::path(path).parent_path();
+  *dir = parent.empty() ? std::string(".") : parent.string();
+  std::error_code ec;
+  const fs::file_status st = fs::status(*dir, ec);
+  if (ec || !fs::exists(st)) {
+    return absl::NotFoundError(
+        absl::StrCat(path, ": cannot write: directory '", *dir, "' does not exist"));
+  }
+  if (!fs::is_directory(st)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": cannot write: '", *dir, "' is not a directory"));
+  }
+  if (::access(dir->c_str(), W_OK | X_OK) != 0) {
+    return absl::PermissionDeniedError(absl::StrCat(path, ": cannot write: directory '", *dir,
+                                                    "' is not writable: ", std::strerror(errno)));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status WriteLocked(const std::string& path, const Dataset& dataset,
+                         const std::vector<AuxiliaryArray>& aux) {
+  RTDIFF_RETURN_IF_ERROR(ValidateDataset(dataset, path));
+  RTDIFF_RETURN_IF_ERROR(ValidateAuxiliary(path, aux));
+  std::string dir;
+  RTDIFF_RETURN_IF_ERROR(CheckWritableDirectory(path, &dir));
+  const std::string tmp = absl::StrCat(path, ".tmp.", ::getpid());
+
+  absl::Status status;
+  {
+    ScopedSilenceHdf5 silence;
+    std::string key;
+    try {
+      WriteAllKeys(tmp, dataset, aux, &key);
+    } catch (const H5::Exception& e) {
+      const std::string detail = Hdf5Detail(e);
+      status = absl::InternalError(
+          key.empty() ? absl::StrCat(path, ": cannot write temporary file '", tmp, "': ", detail)
+                      : absl::StrCat(path, ": cannot write key '", key, "' to temporary file '",
+                                     tmp, "': ", detail));
+    } catch (const std::exception& e) {
+      status = absl::InternalError(
+          absl::StrCat(path, ": cannot write temporary file '", tmp, "': ", e.what()));
+    }
+  }
+  if (status.ok()) status = FsyncPath(tmp, O_RDONLY);
+  if (status.ok()) {
+    std::error_code ec;
+    fs::rename(tmp, path, ec);
+    if (ec) {
+      status = absl::InternalError(
+          absl::StrCat(path, ": cannot rename '", tmp, "' over it: ", ec.message()));
+    }
+  }
+  if (!status.ok()) {
+    // Best effort; the file may never have been created. unlink() never removes a directory
+    // that happens to sit at `tmp`.
+    ::unlink(tmp.c_str());
+    return status;
+  }
+  // Make the rename durable. The file is complete either way, so a failure here is ignored.
+  FsyncPath(dir, O_RDONLY | O_DIRECTORY).IgnoreError();
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<Dataset> ReadD4rlFile(const std::string& path) {
+  std::lock_guard<std::mutex> lock(Hdf5Mutex());
+  return ReadLocked(path);
+}
+
+absl::Status WriteD4rlFile(const std::string& path, const Dataset& dataset) {
+  std::lock_guard<std::mutex> lock(Hdf5Mutex());
+  return WriteLocked(path, dataset, {});
+}
+
+absl::Status WriteD4rlFile(const std::string& path, const Dataset& dataset,
+                           const std::vector<AuxiliaryArray>& auxiliary) {
+  std::lock_guard<std::mutex> lock(Hdf5Mutex());
+  return WriteLocked(path, dataset, auxiliary);
+}
+
+absl::StatusOr<AuxiliaryArray> ReadAuxiliaryArray(const std::string& path, const std::string& key,
+                                                  AuxiliaryArray::Type type) {
+  std::lock_guard<std::mutex> lock(Hdf5Mutex());
+  RTDIFF_RETURN_IF_ERROR(CheckReadablePath(path));
+  ScopedSilenceHdf5 silence;
+  try {
+    if (!H5::H5File::isHdf5(path)) {
+      return absl::InvalidArgumentError(absl::StrCat(path, ": not an HDF5 file"));
+    }
+    H5::H5File file(path, H5F_ACC_RDONLY);
+    const size_t slash = key.find('/');
+    if (slash != std::string::npos && !file.nameExists(key.substr(0, slash))) {
+      return absl::NotFoundError(absl::StrCat(path, ": missing key '", key, "'"));
+    }
+    if (!file.nameExists(key) || file.childObjType(key) != H5O_TYPE_DATASET) {
+      return absl::NotFoundError(absl::StrCat(path, ": missing key '", key, "'"));
+    }
+    H5::DataSet ds = file.openDataSet(key);
+    const H5T_class_t cls = ds.getTypeClass();
+    H5::DataSpace space = ds.getSpace();
+    if (space.getSimpleExtentNdims() != 1 || (cls != H5T_INTEGER && cls != H5T_FLOAT)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ": key '", key, "' is not a 1-D numeric array"));
+    }
+    hsize_t n = 0;
+    space.getSimpleExtentDims(&n);
+    AuxiliaryArray out;
+    out.key = key;
+    out.type = type;
+    if (type == AuxiliaryArray::Type::kInt64) {
+      out.ints.resize(n);
+      if (n > 0) ds.read(out.ints.data(), H5::PredType::NATIVE_INT64);
+    } else {
+      out.floats.resize(n);
+      if (n > 0) ds.read(out.floats.data(), H5::PredType::NATIVE_FLOAT);
+    }
+    return out;
+  } catch (const H5::Exception& e) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": cannot read key '", key, "': ", Hdf5Detail(e)));
+  }
+}
+
+}  // namespace rtdiff

@@ -1,0 +1,90 @@
+// D4RL HDF5 files: reading and writing a Dataset in the D4RL on-disk layout (design §1.1).
+//
+// Layout (one HDF5 dataset per key, row t = time step t, N rows):
+//
+//   observations       [N, obs_dim]     required
+//   actions            [N, action_dim]  required
+//   rewards            [N] or [N, 1]    required
+//   terminals          [N]              required
+//   timeouts           [N]              optional on read (all 0 when absent); always written
+//   next_observations  [N, obs_dim]     optional
+//   infos/goal         [N, g]           optional
+//   infos/qpos         [N, nq]          optional
+//   infos/qvel         [N, nv]          optional
+//
+// A string attribute `env_name` on the root group, when present, fills Dataset::env_name (and is
+// written when Dataset::env_name is non-empty). Any other keys in a file are ignored.
+//
+// Thread-safety: both functions may be called from any thread; calls are serialized by an internal
+// mutex (the HDF5 C++ API is not safe to use concurrently). Do not have the same path open for
+// writing elsewhere while calling them.
+#ifndef RTDIFF_COMMON_DATA_D4RL_HDF5_H_
+#define RTDIFF_COMMON_DATA_D4RL_HDF5_H_
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "common/data/dataset.h"
+
+namespace rtdiff {
+
+// Reads the D4RL file at `path`.
+//
+// Float arrays may be stored with any HDF5 float or integer type (e.g. float64); they are
+// converted to float32 by HDF5. terminals/timeouts may be h5py bools (an HDF5 enum
+// {FALSE=0, TRUE=1}), any integer type, or any float type; every value must be 0 or 1.
+//
+// On success the result has passed ValidateDataset(result, path). On failure nothing is returned
+// (there is no partial load) and the status carries a one-line message that starts with `path`,
+// names the offending key and says what was expected, e.g.
+//   "/d/maze.hdf5: key 'observations' has rank 1, expected 2"
+// Codes: NotFound if `path` does not exist; InvalidArgument if it cannot be opened, is not an
+// HDF5 file, is truncated or corrupt, lacks a required key, or holds a key of the wrong kind
+// (group vs. dataset), type, rank or length, a non-finite float, a flag other than 0/1, or no
+// rows; ResourceExhausted if an array does not fit in memory; Internal for unexpected errors.
+[[nodiscard]] absl::StatusOr<Dataset> ReadD4rlFile(const std::string& path);
+
+// Writes `dataset` to `path` in the D4RL layout, replacing any existing file.
+//
+// The dataset is checked with ValidateDataset(dataset, path) first; nothing is written if it
+// fails. Every non-empty array is written as float32 (rewards as [N]); terminals and timeouts are
+// written as h5py-compatible bools (HDF5 enum {FALSE=0, TRUE=1} over int8, read by h5py as
+// dtype bool); the infos group is created only when goals/qpos/qvel is non-empty. Arrays are
+// chunked (about 256 KiB per chunk) and compressed with shuffle + gzip level 4.
+//
+// The write is atomic: data goes to `path + ".tmp.<pid>"` in the same directory, which is fsynced
+// and renamed over `path` only after it has been completely written. On failure the temporary
+// file is removed, `path` is left as it was, and the one-line message starts with `path`.
+// Codes: InvalidArgument if the dataset fails ValidateDataset (or the parent is not a directory);
+// NotFound if the directory does not exist; PermissionDenied if it is not writable; Internal if
+// HDF5, fsync or rename fails.
+[[nodiscard]] absl::Status WriteD4rlFile(const std::string& path, const Dataset& dataset);
+
+// A 1-D array stored beside the D4RL keys, e.g. per-trajectory metadata "trajectories/length".
+// Exactly one of the value vectors is used, chosen by `type`. The key is "name" or "group/name";
+// it must not be one of the D4RL keys above.
+struct AuxiliaryArray {
+  enum class Type { kFloat32, kInt64 };
+  std::string key;
+  Type type = Type::kFloat32;
+  std::vector<float> floats;
+  std::vector<int64_t> ints;
+};
+
+// WriteD4rlFile, plus `auxiliary` arrays written in the same atomic write. INVALID_ARGUMENT naming
+// the key when a key is empty, nested deeper than one group, repeated or a D4RL key.
+[[nodiscard]] absl::Status WriteD4rlFile(const std::string& path, const Dataset& dataset,
+                                         const std::vector<AuxiliaryArray>& auxiliary);
+
+// Reads one 1-D auxiliary array (float32 or int64 storage, returned as `type` says). NOT_FOUND
+// naming the file and key when it is absent; INVALID_ARGUMENT when it is not 1-D numeric.
+[[nodiscard]] absl::StatusOr<AuxiliaryArray> ReadAuxiliaryArray(const std::string& path,
+                                                                const std::string& key,
+                                                                AuxiliaryArray::Type type);
+
+}  // namespace rtdiff
+
+#endif  // RTDIFF_COMMON_DATA_D4RL_HDF5_H_

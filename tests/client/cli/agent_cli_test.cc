@@ -1,0 +1,180 @@
+// `rtdiff agent train` as a user runs it: real dataset files, a real run directory, real errors.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "common/data/d4rl_hdf5.h"
+#include "tests/support/cli_runner.h"
+#include "tests/support/probes.h"
+
+namespace rtdiff {
+namespace {
+
+namespace fs = std::filesystem;
+
+using testing::LastLine;
+using testing::RunResult;
+using testing::RunRtdiff;
+
+std::string Slurp(const std::string& path) {
+  std::ifstream in(path);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+class AgentCliTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new fs::path(fs::temp_directory_path() /
+                        ("rtdiff_agent_cli_test_" + std::to_string(::getpid())));
+    fs::remove_all(*dir_);
+    fs::create_directories(*dir_);
+    const RunResult gen = RunRtdiff("dataset generate --env maze2d-umaze --steps 5000 --seed 2 "
+                                    "--action-noise 0.5 --out " + Path("umaze.hdf5"));
+    ASSERT_EQ(gen.exit_code, 0) << gen.output;
+  }
+  static void TearDownTestSuite() {
+    fs::remove_all(*dir_);
+    delete dir_;
+  }
+  static std::string Path(const std::string& name) { return (*dir_ / name).string(); }
+  // A synthetic-looking file: the dataset's rows with next_observations, `obs_dim` columns.
+  static std::string WriteSynthetic(const std::string& name, int64_t obs_dim, bool with_next) {
+    Dataset d = *ReadD4rlFile(Path("umaze.hdf5"));
+    Dataset s;
+    const int64_t n = 1000;
+    s.observations = FloatMatrix(n, obs_dim);
+    s.actions = FloatMatrix(n, 2);
+    if (with_next) s.next_observations = FloatMatrix(n, obs_dim);
+    for (int64_t t = 0; t < n; ++t) {
+      for (int64_t j = 0; j < obs_dim; ++j) {
+        s.observations.at(t, j) = d.observations.at(t, j % 4);
+        if (with_next) s.next_observations.at(t, j) = d.observations.at(t + 1, j % 4);
+      }
+      for (int j = 0; j < 2; ++j) s.actions.at(t, j) = d.actions.at(t, j);
+    }
+    s.rewards.assign(d.rewards.begin(), d.rewards.begin() + n);
+    s.terminals.assign(static_cast<size_t>(n), 0);
+    s.timeouts.assign(static_cast<size_t>(n), 0);
+    const std::string path = Path(name);
+    EXPECT_TRUE(WriteD4rlFile(path, s).ok());
+    return path;
+  }
+  static std::string Small() { return " --hidden 32 --batch 64 --eval-episodes 2 "; }
+
+  static fs::path* dir_;
+};
+
+fs::path* AgentCliTest::dir_ = nullptr;
+
+TEST_F(AgentCliTest, TrainWritesTheCurveTheReportAndAJsonLastLine) {
+  const std::string run = Path("run-iql");
+  const RunResult r =
+      RunRtdiff("agent train --algo iql --data " + Path("umaze.hdf5") + " --synthetic " +
+                WriteSynthetic("aug.hdf5", 4, true) + " --synthetic-ratio 0.25 --steps 60 " +
+                "--eval-every 25" + Small() + "--seed 4 --out " + run + " --plot --json");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json j = nlohmann::json::parse(LastLine(r.output));
+  for (const char* key : {"final_score", "best_score", "updates_per_s"}) {
+    EXPECT_TRUE(j.contains(key)) << key;
+  }
+  EXPECT_GT(j["updates_per_s"].get<double>(), 0);
+  EXPECT_EQ(j["updates"], 60);
+  EXPECT_EQ(j["synthetic_per_batch"], 16);  // round(64 · 0.25)
+  EXPECT_EQ(j["synthetic_transitions"], 1000);
+  ASSERT_EQ(j["curve"].size(), 3u);  // after 25, 50 and the last (60) updates
+  EXPECT_EQ(j["curve"][2]["updates"], 60);
+  EXPECT_EQ(j["final_score"], j["curve"][2]["normalized_score"]);
+  EXPECT_GE(j["best_score"].get<double>(), j["final_score"].get<double>());
+  EXPECT_EQ(nlohmann::json::parse(Slurp(run + "/report.json")), j);
+
+  std::ifstream curve(run + "/curve.csv");
+  std::string header, line;
+  std::getline(curve, header);
+  EXPECT_EQ(header, "updates,wall_seconds,normalized_score,normalized_stderr,mean_return,"
+                    "synthetic_transitions");
+  int rows = 0;
+  while (std::getline(curve, line)) ++rows;
+  EXPECT_EQ(rows, 3);
+  const std::string png = Slurp(run + "/curve.png");
+  ASSERT_GE(png.size(), 8u);
+  EXPECT_EQ(png.substr(1, 3), "PNG");
+}
+
+TEST_F(AgentCliTest, SameSeedGivesTheSameRun) {
+  auto run = [&](const std::string& name) {
+    const RunResult r = RunRtdiff("agent train --algo td3bc --data " + Path("umaze.hdf5") +
+                                  " --steps 30 --eval-every 30" + Small() + "--seed 1 --out " +
+                                  Path(name) + " --json");
+    EXPECT_EQ(r.exit_code, 0) << r.output;
+    return nlohmann::json::parse(LastLine(r.output))["curve"][0]["mean_return"];
+  };
+  EXPECT_EQ(run("a"), run("b"));
+}
+
+TEST_F(AgentCliTest, AnUnknownAlgorithmIsAUsageErrorNamingTheFlag) {
+  const RunResult r = RunRtdiff("agent train --algo sac --data " + Path("umaze.hdf5") +
+                                " --out " + Path("bad-algo"));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--algo"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("td3bc or iql"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(Path("bad-algo")));
+}
+
+TEST_F(AgentCliTest, SyntheticDimsThatDisagreeWithTheDataNameBothFiles) {
+  const std::string bad = WriteSynthetic("wide.hdf5", 5, true);
+  const RunResult r = RunRtdiff("agent train --data " + Path("umaze.hdf5") + " --synthetic " +
+                                bad + " --steps 10 --out " + Path("bad-dims"));
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find(bad + " has obs_dim 5"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find(Path("umaze.hdf5") + " has obs_dim 4"), std::string::npos) << r.output;
+}
+
+TEST_F(AgentCliTest, ASyntheticFileWithoutNextObservationsIsRefused) {
+  const std::string bad = WriteSynthetic("no-next.hdf5", 4, false);
+  const RunResult r = RunRtdiff("agent train --data " + Path("umaze.hdf5") + " --synthetic " +
+                                bad + " --steps 10 --out " + Path("no-next"));
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("next_observations"), std::string::npos) << r.output;
+}
+
+TEST_F(AgentCliTest, AnUnreachableServerIsNamedAndFailsFast) {
+  const std::string server = "127.0.0.1:" + std::to_string(testing::FreePort());
+  const auto start = std::chrono::steady_clock::now();
+  const RunResult r = RunRtdiff("agent train --data " + Path("umaze.hdf5") + " --server " +
+                                server + " --model maze --num-transitions 100 --steps 10 --out " +
+                                Path("no-server"));
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("--server " + server), std::string::npos) << r.output;
+  EXPECT_LT(seconds, 30.0);
+}
+
+TEST_F(AgentCliTest, StreamFlagsAreCheckedBeforeAnythingRuns) {
+  const std::string data = Path("umaze.hdf5");
+  RunResult r = RunRtdiff("agent train --data " + data + " --server 127.0.0.1:1 --out " +
+                          Path("x1"));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--model"), std::string::npos) << r.output;
+  r = RunRtdiff("agent train --data " + data + " --synthetic a.hdf5 --server 127.0.0.1:1 "
+                "--model m --num-transitions 5 --out " + Path("x2"));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  r = RunRtdiff("agent train --data " + data + " --synthetic-ratio 1.5 --out " + Path("x3"));
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--synthetic-ratio"), std::string::npos) << r.output;
+}
+
+TEST_F(AgentCliTest, AMissingDataFileIsNamed) {
+  const RunResult r = RunRtdiff("agent train --data " + Path("nope.hdf5") + " --out " + Path("x"));
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find(Path("nope.hdf5")), std::string::npos) << r.output;
+}
+
+}  // namespace
+}  // namespace rtdiff

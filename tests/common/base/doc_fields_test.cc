@@ -1,0 +1,56 @@
+#include "common/base/doc_fields.h"
+
+#include <gtest/gtest.h>
+
+#include <string>
+
+namespace rtdiff {
+namespace {
+
+using json = nlohmann::json;
+
+void ExpectError(const absl::Status& status, const std::string& part) {
+  EXPECT_EQ(status.code(), absl::StatusCode::kFailedPrecondition) << status;
+  EXPECT_NE(status.message().find(part), std::string::npos) << status << "\nwanted: " << part;
+  EXPECT_EQ(status.message().rfind("f.bin: ", 0), 0u) << "the source comes first: " << status;
+}
+
+TEST(DocFieldsTest, ReadsTypedAndDottedFields) {
+  const json doc = {{"format", "x"}, {"version", 2}, {"net", {{"width", 8}}},
+                    {"v", {1.5, 2.0}}, {"flag", true}, {"loss", nullptr}};
+  const DocFields r("f.bin", doc);
+  EXPECT_EQ(*r.Int("net.width", 1, 10), 8);
+  EXPECT_EQ(*r.Numbers<float>("v", 2), (std::vector<float>{1.5f, 2.0f}));
+  EXPECT_TRUE(*r.Bool("flag"));
+  EXPECT_TRUE(std::isnan(*r.Number("loss", /*null_is_nan=*/true)));
+  EXPECT_TRUE(r.ExpectFormat("x", 2).ok());
+  EXPECT_TRUE(r.Has("net.width"));
+  EXPECT_FALSE(r.Has("net.depth"));
+}
+
+TEST(DocFieldsTest, EveryErrorNamesTheSourceAndTheField) {
+  const json doc = {{"format", "x"}, {"version", 2}, {"net", {{"width", "8"}}},
+                    {"v", {1.5, 2.0}}, {"n", 11}, {"loss", nullptr}};
+  const DocFields r("f.bin", doc);
+  ExpectError(r.Int("net.depth").status(), "field 'net.depth' is missing");
+  ExpectError(r.Int("net.width").status(), "field 'net.width' must be an integer, got \"8\"");
+  ExpectError(r.Int("n", 1, 10).status(), "field 'n' must be in [1, 10], got 11");
+  ExpectError(r.Numbers<double>("v", 3).status(), "field 'v' has 2 values, expected 3");
+  ExpectError(r.Number("loss").status(), "field 'loss' must be a number, got null");
+  ExpectError(r.ExpectFormat("y", 2), "field 'format' is 'x', expected 'y'");
+  ExpectError(r.ExpectFormat("x", 3), "field 'version' is 2, not supported");
+  const json layer = {{"in", 0}};
+  ExpectError(DocFields("f.bin", layer, "layers[2].").Int("in", 1, 4).status(),
+              "field 'layers[2].in' must be in [1, 4], got 0");
+}
+
+TEST(DocFieldsTest, TruncatedCborAndBadJsonAreRefusedNamingTheSource) {
+  const std::vector<uint8_t> cbor = json::to_cbor(json{{"format", "x"}, {"v", {1, 2, 3}}});
+  const std::string truncated(cbor.begin(), cbor.end() - 2);
+  ExpectError(ParseCbor(truncated, "f.bin").status(), "CBOR");
+  ExpectError(ParseJson("{\"a\": ", "f.bin").status(), "not valid JSON");
+  EXPECT_TRUE(ParseCbor(std::string(cbor.begin(), cbor.end()), "f.bin").ok());
+}
+
+}  // namespace
+}  // namespace rtdiff

@@ -1,0 +1,71 @@
+#include "common/runtime/metrics_http_server.h"
+
+#include <arpa/inet.h>
+#include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <string>
+
+namespace rtdiff {
+namespace {
+
+// Sends `request` verbatim to 127.0.0.1:port and returns the whole response.
+std::string Exchange(int port, const std::string& request) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_port = htons(static_cast<uint16_t>(port));
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  EXPECT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)), 0);
+  EXPECT_EQ(::write(fd, request.data(), request.size()), static_cast<ssize_t>(request.size()));
+  std::string response;
+  char buffer[4096];
+  for (ssize_t n; (n = ::read(fd, buffer, sizeof(buffer))) > 0;) response.append(buffer, n);
+  ::close(fd);
+  return response;
+}
+
+TEST(MetricsHttpServerTest, AnswersMetricsAndRefusesEverythingElseWithItsStatus) {
+  std::atomic<int> renders{0};
+  auto server = MetricsHttpServer::Start("127.0.0.1:0", [&] {
+    ++renders;
+    return std::string("# TYPE rtdiff_x_total counter\nrtdiff_x_total 3\n");
+  });
+  ASSERT_TRUE(server.ok()) << server.status();
+  const int port = (*server)->port();
+  ASSERT_GT(port, 0);
+
+  const std::string ok = Exchange(port, "GET /metrics HTTP/1.1\r\nHost: x\r\n\r\n");
+  EXPECT_EQ(ok.rfind("HTTP/1.1 200 OK\r\n", 0), 0u) << ok;
+  EXPECT_NE(ok.find("Content-Type: text/plain; version=0.0.4"), std::string::npos) << ok;
+  EXPECT_NE(ok.find("\r\n\r\n# TYPE rtdiff_x_total counter\nrtdiff_x_total 3\n"), std::string::npos);
+  EXPECT_NE(Exchange(port, "GET /metrics?x=1 HTTP/1.0\r\n\r\n").find("200 OK"), std::string::npos);
+  const std::string head = Exchange(port, "HEAD /metrics HTTP/1.1\r\n\r\n");
+  EXPECT_NE(head.find("200 OK"), std::string::npos);
+  EXPECT_EQ(head.find("rtdiff_x_total 3"), std::string::npos) << "HEAD has no body";
+  EXPECT_EQ(renders.load(), 3);
+
+  EXPECT_NE(Exchange(port, "GET / HTTP/1.1\r\n\r\n").find("404 Not Found"), std::string::npos);
+  EXPECT_NE(Exchange(port, "POST /metrics HTTP/1.1\r\n\r\n").find("405 Method Not Allowed"),
+            std::string::npos);
+  EXPECT_NE(Exchange(port, "hello\r\n\r\n").find("400 Bad Request"), std::string::npos);
+  EXPECT_EQ(renders.load(), 3) << "refused requests do not render";
+}
+
+TEST(MetricsHttpServerTest, AnAddressItCannotUseIsNamed) {
+  auto first = MetricsHttpServer::Start("127.0.0.1:0", [] { return std::string(); });
+  ASSERT_TRUE(first.ok()) << first.status();
+  const std::string taken = "127.0.0.1:" + std::to_string((*first)->port());
+  auto second = MetricsHttpServer::Start(taken, [] { return std::string(); });
+  EXPECT_EQ(second.status().code(), absl::StatusCode::kUnavailable);
+  EXPECT_NE(second.status().message().find(taken), std::string::npos) << second.status();
+  auto malformed = MetricsHttpServer::Start("no-port", [] { return std::string(); });
+  EXPECT_FALSE(malformed.ok());
+  EXPECT_NE(malformed.status().message().find("no-port"), std::string::npos) << malformed.status();
+}
+
+}  // namespace
+}  // namespace rtdiff
