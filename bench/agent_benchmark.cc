@@ -7,9 +7,9 @@
 #include "absl/strings/str_cat.h"
 #include "client/rl/offline_agent.h"
 #include "client/rl/replay_buffer.h"
-#include "common/runtime/compute_threads.h"
 #include "common/base/heap_tuning.h"
 #include "common/base/status_macros.h"
+#include "common/runtime/compute_threads.h"
 
 namespace rtdiff {
 namespace {
@@ -38,10 +38,10 @@ struct Fixture {
 absl::StatusOr<Fixture> MakeFixture(const AgentBenchOptions& o) {
   Rng rng(7);
   Fixture f;
-  f.real = std::make_unique<TransitionStore>(o.obs_dim, o.action_dim,
-                                             StateStats::Identity(o.obs_dim));
-  f.synthetic = std::make_unique<TransitionStore>(o.obs_dim, o.action_dim,
-                                                  StateStats::Identity(o.obs_dim));
+  f.real =
+      std::make_unique<TransitionStore>(o.obs_dim, o.action_dim, StateStats::Identity(o.obs_dim));
+  f.synthetic =
+      std::make_unique<TransitionStore>(o.obs_dim, o.action_dim, StateStats::Identity(o.obs_dim));
   RTDIFF_RETURN_IF_ERROR(f.real->Append(RandomTransitions(20000, o.obs_dim, o.action_dim, rng)));
   RTDIFF_RETURN_IF_ERROR(
       f.synthetic->Append(RandomTransitions(20000, o.obs_dim, o.action_dim, rng)));

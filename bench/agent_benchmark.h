@@ -33,9 +33,9 @@ struct AgentBenchOptions {
   int64_t warmup = 200;        // untimed updates per agent first
   int64_t batch = 256;
   int64_t hidden = 256;
-  int64_t obs_dim = 4;         // Maze2D
+  int64_t obs_dim = 4;  // Maze2D
   int64_t action_dim = 2;
-  int concurrent = 2;          // agents training at once in step 2 (>= 1)
+  int concurrent = 2;  // agents training at once in step 2 (>= 1)
 };
 
 struct AgentBenchResult {

@@ -218,7 +218,7 @@ names = {"none": "no augmentation", "transition": "transition-level (SynthER-sty
          "forward": "forward trajectories (ATraDiff-style)", "forward+det": "forward + detector",
          "rtdiff": "RTDiff (reverse + detector + noise control)",
          "rtdiff-sim": "*diagnostic:* RTDiff, simulator-corrected s′ and r",
-         "rtdiff-envr": "RTDiff, `--rewards env`", "rtdiff-share25": "RTDiff, synthetic share 0.25",
+         "rtdiff-envr": "RTDiff, \`--rewards env\`", "rtdiff-share25": "RTDiff, synthetic share 0.25",
          "rtdiff-dism1": "RTDiff, dis_M 1.0"}
 state = "complete" if done == planned else f"PARTIAL: {done} of {planned} runs done"
 lines = ["<!-- agent-experiment:begin (written by bench/agent_experiment.sh; edits here are replaced) -->",
@@ -251,7 +251,7 @@ for env in envs:
                 row += f" {mean(f) - mean(base):+.1f} [{lo:+.1f}, {hi:+.1f}] |"
         lines.append(row)
     lines.append("")
-lines += ["The synthetic data itself (`rtdiff analyze` on each condition's file; model error = "
+lines += ["The synthetic data itself (\`rtdiff analyze\` on each condition's file; model error = "
           "‖T(s, a) − s′‖² with MuJoCo's T over the four state dims, a real transition's is ~1e-13; "
           "step length = mean ‖s′_xy − s_xy‖ over the dataset's):", "",
           "| env | synthetic data | mean length | model error median (mean) | step length / real | In2Out |",

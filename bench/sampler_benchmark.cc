@@ -15,12 +15,12 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
-#include "common/runtime/compute_threads.h"
+#include "common/base/rng.h"
+#include "common/base/status_macros.h"
 #include "common/diffusion/diffusion_model.h"
 #include "common/diffusion/diffusion_model_internal.h"
 #include "common/diffusion/edm.h"
-#include "common/base/rng.h"
-#include "common/base/status_macros.h"
+#include "common/runtime/compute_threads.h"
 
 namespace rtdiff {
 namespace {
@@ -34,11 +34,11 @@ double SecondsOf(const std::function<void()>& fn) {
 }
 
 absl::Status Validate(const SamplerBenchOptions& o) {
-  for (auto [field, value] : {std::pair{"width", o.width}, std::pair{"depth", o.depth},
-                              std::pair{"batch", o.batch}, std::pair{"horizon", o.horizon},
-                              std::pair{"obs_dim", o.obs_dim}, std::pair{"steps", o.steps},
-                              std::pair{"repeats", o.repeats},
-                              std::pair{"training_steps", o.training_steps}}) {
+  for (auto [field, value] :
+       {std::pair{"width", o.width}, std::pair{"depth", o.depth}, std::pair{"batch", o.batch},
+        std::pair{"horizon", o.horizon}, std::pair{"obs_dim", o.obs_dim},
+        std::pair{"steps", o.steps}, std::pair{"repeats", o.repeats},
+        std::pair{"training_steps", o.training_steps}}) {
     if (value < 1) {
       return absl::InvalidArgumentError(absl::StrCat(field, " must be >= 1, got ", value));
     }
@@ -322,8 +322,7 @@ std::vector<FormulationTiming> TimeFormulations(DenoiserImpl& net, const ModelSp
       {"row-major: ReLU relu_out", {L::kRowMajor, add, Relu::kReluOut}},
       {"row-major: ReLU threshold_out", {L::kRowMajor, add, Relu::kThresholdOut}},
       {"row-major: ReLU copy_ + relu_", {L::kRowMajor, add, Relu::kCopyThenReluInPlace}},
-      {"row-major: weights pre-transposed (copies)",
-       {L::kRowMajor, add, Relu::kClampMinOut, true}},
+      {"row-major: weights pre-transposed (copies)", {L::kRowMajor, add, Relu::kClampMinOut, true}},
       {"row-major: bare mm chain (no bias/ReLU; a bound)",
        {L::kRowMajor, add, Relu::kClampMinOut, false, true}},
       {"feature-major: bias add_ + addmm beta=1, clamp_min_out", {L::kFeatureMajor}},
@@ -481,9 +480,9 @@ absl::StatusOr<SamplerBenchResult> RunSamplerBenchmark(const SamplerBenchOptions
     return absl::InternalError(
         absl::StrCat("LibTorch failed in the sampler benchmark: ", e.what_without_backtrace()));
   } catch (const std::bad_alloc&) {
-    return absl::ResourceExhaustedError(absl::StrCat(
-        "out of memory in the sampler benchmark (width ", options.width, ", batch ",
-        options.batch, ")"));
+    return absl::ResourceExhaustedError(
+        absl::StrCat("out of memory in the sampler benchmark (width ", options.width, ", batch ",
+                     options.batch, ")"));
   }
 }
 

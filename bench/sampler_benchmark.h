@@ -48,24 +48,24 @@
 namespace rtdiff {
 
 struct SamplerBenchOptions {
-  int64_t width = 1024;     // denoiser width W
-  int64_t depth = 6;        // residual blocks
-  int64_t batch = 256;      // trajectories sampled together (B)
-  int64_t horizon = 32;     // L: a trajectory holds L + 1 steps
-  int64_t obs_dim = 4;      // Maze2D state
-  int64_t action_dim = 2;   // Maze2D action
-  int64_t steps = 8;        // Heun steps per sampling run (the model's default is 128)
-  int64_t repeats = 3;      // timings of each measurement; the fastest is reported
-  uint64_t seed = 0;        // weights, conditions and noise
-  bool formulations = false;    // also time alternative forward-pass formulations
-  bool training = false;        // also time training steps
-  int64_t training_steps = 5;   // optimiser steps timed per repeat
-  int intra_op_threads = 0;     // > 0: LibTorch intra-op threads for this run (then restored)
+  int64_t width = 1024;        // denoiser width W
+  int64_t depth = 6;           // residual blocks
+  int64_t batch = 256;         // trajectories sampled together (B)
+  int64_t horizon = 32;        // L: a trajectory holds L + 1 steps
+  int64_t obs_dim = 4;         // Maze2D state
+  int64_t action_dim = 2;      // Maze2D action
+  int64_t steps = 8;           // Heun steps per sampling run (the model's default is 128)
+  int64_t repeats = 3;         // timings of each measurement; the fastest is reported
+  uint64_t seed = 0;           // weights, conditions and noise
+  bool formulations = false;   // also time alternative forward-pass formulations
+  bool training = false;       // also time training steps
+  int64_t training_steps = 5;  // optimiser steps timed per repeat
+  int intra_op_threads = 0;    // > 0: LibTorch intra-op threads for this run (then restored)
 };
 
 // How the roof's products are laid out; W is [out, in] as torch::nn::Linear stores it.
 enum class MmLayout {
-  kRowMajor,       // y[B, out] = x[B, in] · Wᵀ with Wᵀ a transposed view (what Linear computes)
+  kRowMajor,  // y[B, out] = x[B, in] · Wᵀ with Wᵀ a transposed view (what Linear computes)
   kPretransposed,  // the same with Wᵀ a contiguous copy
   kFeatureMajor,   // yᵀ[out, B] = W · xᵀ[in, B]
 };
@@ -86,23 +86,23 @@ struct FormulationTiming {
 
 struct SamplerBenchResult {
   SamplerBenchOptions options;
-  int64_t sample_dim = 0;       // (L+1)·(ds+da+1)
-  int64_t macs_per_row = 0;     // one forward pass, one row
-  int64_t evaluations = 0;      // network evaluations per sampling run: 2·steps − 1
-  double seconds = 0;           // best time of one sampling run
-  double mm_seconds = 0;        // best time of `evaluations` mm passes, fastest layout
-  double gflops = 0;            // sampler, network matrix products only
+  int64_t sample_dim = 0;                  // (L+1)·(ds+da+1)
+  int64_t macs_per_row = 0;                // one forward pass, one row
+  int64_t evaluations = 0;                 // network evaluations per sampling run: 2·steps − 1
+  double seconds = 0;                      // best time of one sampling run
+  double mm_seconds = 0;                   // best time of `evaluations` mm passes, fastest layout
+  double gflops = 0;                       // sampler, network matrix products only
   std::vector<MmLayoutTiming> mm_layouts;  // every layout's rate
-  double mm_gflops = 0;         // the roof: the fastest layout's rate
-  double roof_ratio = 0;        // gflops / mm_gflops
-  double trajectories_per_s = 0;  // batch / seconds, at `steps` Heun steps
+  double mm_gflops = 0;                    // the roof: the fastest layout's rate
+  double roof_ratio = 0;                   // gflops / mm_gflops
+  double trajectories_per_s = 0;           // batch / seconds, at `steps` Heun steps
   // batch / (seconds / evaluations · 255): the same per-evaluation cost at the model's default
   // 128 steps (2·128 − 1 = 255 evaluations).
   double trajectories_per_s_at_128_steps = 0;
-  int threads = 0;                 // ConfiguredComputeThreads() (0: never configured)
-  int torch_intra_op_threads = 0;  // at::get_num_threads() during the run
-  int blas_threads = 0;            // BlasThreadCount() (-1: not OpenBLAS)
-  std::string blas;                // BlasDescription()
+  int threads = 0;                              // ConfiguredComputeThreads() (0: never configured)
+  int torch_intra_op_threads = 0;               // at::get_num_threads() during the run
+  int blas_threads = 0;                         // BlasThreadCount() (-1: not OpenBLAS)
+  std::string blas;                             // BlasDescription()
   std::vector<FormulationTiming> formulations;  // empty unless options.formulations
   // Training (zero unless options.training): best time of one optimiser step.
   double training_step_seconds = 0;

@@ -15,11 +15,11 @@
 
 #include "absl/strings/str_cat.h"
 #include "client/lib/synthesis_client.h"
+#include "common/base/rng.h"
+#include "common/base/status_macros.h"
 #include "common/checkpoint/checkpoint.h"
 #include "common/runtime/child_process.h"
 #include "common/runtime/compute_threads.h"
-#include "common/base/rng.h"
-#include "common/base/status_macros.h"
 #include "common/synthesis/synthesizer.h"
 
 namespace rtdiff {
@@ -84,15 +84,14 @@ class Cluster {
     }
     auto cluster = std::unique_ptr<Cluster>(new Cluster());
     cluster->coordinator_ = std::make_unique<ChildProcess>(
-        coordinator_bin,
-        std::vector<std::string>{"--listen", "127.0.0.1:0", "--model-repo", repo},
+        coordinator_bin, std::vector<std::string>{"--listen", "127.0.0.1:0", "--model-repo", repo},
         work_dir + "/coordinator.log");
-    const std::string line = cluster->coordinator_->ReadLineStartingWith(
-        "rtdiff-coordinator listening on", seconds(60));
+    const std::string line =
+        cluster->coordinator_->ReadLineStartingWith("rtdiff-coordinator listening on", seconds(60));
     std::smatch m;
     if (!std::regex_search(line, m, std::regex(R"((127\.0\.0\.1:\d+))"))) {
-      return absl::FailedPreconditionError(absl::StrCat(
-          "rtdiff-coordinator did not come up: ", cluster->coordinator_->Stderr()));
+      return absl::FailedPreconditionError(
+          absl::StrCat("rtdiff-coordinator did not come up: ", cluster->coordinator_->Stderr()));
     }
     cluster->target_ = m[1].str();
     for (int i = 0; i < workers; ++i) {
@@ -189,8 +188,8 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
 
   // Before anything touches LibTorch (building the checkpoints below does).
   RTDIFF_RETURN_IF_ERROR(ConfigureComputeThreads(o.threads * o.workers));
-  ScratchDir scratch{(fs::temp_directory_path() / absl::StrCat("rtdiff-bench-service-", ::getpid()))
-                         .string()};
+  ScratchDir scratch{
+      (fs::temp_directory_path() / absl::StrCat("rtdiff-bench-service-", ::getpid())).string()};
   fs::remove_all(scratch.path);
   fs::create_directories(scratch.path + "/repo");
   const std::string e2e_dir = scratch.path + "/repo/e2e/1";
@@ -207,7 +206,8 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
     }
     result.model = o.model;
   }
-  RTDIFF_RETURN_IF_ERROR(WriteUntrainedCheckpoint(scratch.path + "/repo/stream/1", 16, 0, 16, o.seed));
+  RTDIFF_RETURN_IF_ERROR(
+      WriteUntrainedCheckpoint(scratch.path + "/repo/stream/1", 16, 0, 16, o.seed));
 
   // 1. In-process, with as many compute threads as the workers have together (set above).
   RTDIFF_ASSIGN_OR_RETURN(Checkpoint checkpoint, LoadCheckpoint(e2e_dir));
@@ -224,9 +224,9 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
   // fetch, verify and load the checkpoint), then timed ones on warm workers, as a running service
   // sees them. The in-process and service runs alternate, `repeats` times; the best of each is
   // kept (this machine is shared: the fastest run is the least disturbed one).
-  RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<Cluster> cluster,
-                          Cluster::Start(o.bin_dir, scratch.path + "/repo", scratch.path,
-                                         o.workers, o.threads));
+  RTDIFF_ASSIGN_OR_RETURN(
+      std::unique_ptr<Cluster> cluster,
+      Cluster::Start(o.bin_dir, scratch.path + "/repo", scratch.path, o.workers, o.threads));
   RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<SynthesisClient> client,
                           SynthesisClient::Create(cluster->target()));
   RemoteSynthesisRequest request;
@@ -259,15 +259,14 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
     TransitionBatch remote = TransitionBatch::Empty(obs_dim, action_dim);
     first_batch = -1;
     start = Clock::now();
-    RTDIFF_ASSIGN_OR_RETURN(
-        summary, client->Synthesize(
-                     request,
-                     [&](const TransitionBatch& run, int64_t) {
-                       if (first_batch < 0) first_batch = SecondsSince(start);
-                       remote.Append(run, run.size());
-                       return absl::OkStatus();
-                     },
-                     milliseconds(3600 * 1000)));
+    RTDIFF_ASSIGN_OR_RETURN(summary, client->Synthesize(
+                                         request,
+                                         [&](const TransitionBatch& run, int64_t) {
+                                           if (first_batch < 0) first_batch = SecondsSince(start);
+                                           remote.Append(run, run.size());
+                                           return absl::OkStatus();
+                                         },
+                                         milliseconds(3600 * 1000)));
     const double e2e = SecondsSince(start);
     if (repeat == 0 || inprocess < result.inprocess_seconds) result.inprocess_seconds = inprocess;
     if (repeat == 0 || e2e < result.e2e_seconds) {

@@ -40,20 +40,20 @@
 namespace rtdiff {
 
 struct ServiceBenchOptions {
-  std::string model;              // checkpoint directory; "" = an untrained default-size one
-  int workers = 1;                // rtdiff-worker processes (>= 1)
-  int threads = 0;                // compute threads per worker; 0 = cores / workers (at least 1)
+  std::string model;  // checkpoint directory; "" = an untrained default-size one
+  int workers = 1;    // rtdiff-worker processes (>= 1)
+  int threads = 0;    // compute threads per worker; 0 = cores / workers (at least 1)
   int64_t num_transitions = 50000;
-  int64_t sampling_steps = 32;    // Heun steps of the end-to-end request
+  int64_t sampling_steps = 32;  // Heun steps of the end-to-end request
   uint64_t seed = 1;
-  int repeats = 2;                // in-process and service runs, alternated; the best of each
+  int repeats = 2;  // in-process and service runs, alternated; the best of each
   int64_t stream_transitions = 20000000;
-  std::string bin_dir;            // where rtdiff-coordinator and rtdiff-worker are; "" = ours
+  std::string bin_dir;  // where rtdiff-coordinator and rtdiff-worker are; "" = ours
 };
 
 struct ServiceBenchResult {
-  ServiceBenchOptions options;    // with the defaults resolved
-  std::string model;              // what was sampled ("untrained W1024 depth 6" or the directory)
+  ServiceBenchOptions options;  // with the defaults resolved
+  std::string model;            // what was sampled ("untrained W1024 depth 6" or the directory)
   bool ood_truncation = false;
   double inprocess_seconds = 0;
   double e2e_seconds = 0;
@@ -62,11 +62,11 @@ struct ServiceBenchResult {
   double cold_first_batch_ms = 0;  // the first request: workers fetch and load the checkpoint
   double inprocess_transitions_per_s = 0;
   double e2e_transitions_per_s = 0;
-  std::optional<bool> identical;  // set with one worker (same threads on both sides)
+  std::optional<bool> identical;            // set with one worker (same threads on both sides)
   double stream_job_transitions_per_s = 0;  // the stream's jobs run in this process, no transport
   double stream_seconds = 0;
   double stream_transitions_per_s = 0;
-  int64_t stream_messages = 0;    // client-side batches received in the streaming run
+  int64_t stream_messages = 0;  // client-side batches received in the streaming run
   // CPU seconds each side used during the streaming run (the client is this process).
   double stream_cpu_seconds_workers = 0;
   double stream_cpu_seconds_coordinator = 0;

@@ -10,9 +10,10 @@
 # and tests are leaves and see the whole tree.
 
 option(RTDIFF_WERROR "Treat compiler warnings as errors (CI turns it on)" OFF)
-set(RTDIFF_WARNINGS -Wall -Wextra -Wno-unused-parameter -Wshadow=local -Wnon-virtual-dtor
-    -Woverloaded-virtual)
-if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+set(RTDIFF_WARNINGS -Wall -Wextra -Wno-unused-parameter -Wnon-virtual-dtor -Woverloaded-virtual)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  list(APPEND RTDIFF_WARNINGS -Wshadow=local)
+elseif(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   # Checks the ABSL_GUARDED_BY / ABSL_EXCLUSIVE_LOCKS_REQUIRED annotations (scripts/thread_safety.sh).
   list(APPEND RTDIFF_WARNINGS -Wthread-safety)
 endif()

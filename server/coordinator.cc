@@ -12,8 +12,8 @@
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/synchronization/notification.h"
-#include "server/job_scheduler.h"
 #include "common/base/host_port.h"
+#include "server/job_scheduler.h"
 #include "server/metrics.h"
 #include "server/model_repository.h"
 #include "server/synthesis_service.h"
@@ -91,8 +91,8 @@ absl::Status CheckOptions(const CoordinatorOptions& o) {
   }
   if (o.model_repo.empty()) return absl::InvalidArgumentError("model_repo must be set");
   if (o.heartbeat_ms < 1) {
-    return absl::InvalidArgumentError(absl::StrCat("heartbeat_ms must be >= 1, got ",
-                                                   o.heartbeat_ms));
+    return absl::InvalidArgumentError(
+        absl::StrCat("heartbeat_ms must be >= 1, got ", o.heartbeat_ms));
   }
   return absl::OkStatus();
 }
@@ -116,9 +116,8 @@ struct Coordinator::Impl {
   bool shut_down = false;
 
   void Housekeeping() {
-    const absl::Duration period = std::clamp(
-        absl::Milliseconds(options.heartbeat_ms) / 2, absl::Milliseconds(10),
-        absl::Milliseconds(250));
+    const absl::Duration period = std::clamp(absl::Milliseconds(options.heartbeat_ms) / 2,
+                                             absl::Milliseconds(10), absl::Milliseconds(250));
     while (!stop.WaitForNotificationWithTimeout(period)) {
       registry->DropSilentWorkers();
       scheduler->Tick();
@@ -149,9 +148,10 @@ absl::StatusOr<std::unique_ptr<Coordinator>> Coordinator::Start(const Coordinato
   if (!repository.ok()) return repository.status();
   d->repository = *std::move(repository);
   if (d->repository->size() == 0) {
-    spdlog::warn("model repository {} holds no valid checkpoint (expected {}/<name>/<version>/); "
-                 "health stays NOT_SERVING until one appears",
-                 options.model_repo, options.model_repo);
+    spdlog::warn(
+        "model repository {} holds no valid checkpoint (expected {}/<name>/<version>/); "
+        "health stays NOT_SERVING until one appears",
+        options.model_repo, options.model_repo);
   }
 
   JobSchedulerOptions scheduler_options;
@@ -174,8 +174,8 @@ absl::StatusOr<std::unique_ptr<Coordinator>> Coordinator::Start(const Coordinato
   if (!registry.ok()) return registry.status();
   d->registry = *std::move(registry);
 
-  d->synthesis = std::make_unique<SynthesisService>(d->repository.get(), d->scheduler.get(),
-                                                    &d->metrics);
+  d->synthesis =
+      std::make_unique<SynthesisService>(d->repository.get(), d->scheduler.get(), &d->metrics);
   d->gateway = std::make_unique<WorkerGateway>(d->registry.get(), d->scheduler.get(),
                                                d->repository.get(), RTDIFF_VERSION);
 
@@ -193,16 +193,17 @@ absl::StatusOr<std::unique_ptr<Coordinator>> Coordinator::Start(const Coordinato
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
   d->server = builder.BuildAndStart();
   if (d->server == nullptr || d->port == 0) {
-    return absl::UnavailableError(absl::StrCat(
-        "cannot listen on ", options.listen,
-        ": the port is in use or the address is not available here"));
+    return absl::UnavailableError(
+        absl::StrCat("cannot listen on ", options.listen,
+                     ": the port is in use or the address is not available here"));
   }
   d->serving.Attach(d->server->GetHealthCheckService());
   d->housekeeping = std::thread([d] { d->Housekeeping(); });
-  spdlog::info("coordinator {} on port {}: {} models, window {}, {} attempts, heartbeat {} ms, "
-               "at most {} requests",
-               RTDIFF_VERSION, d->port, d->repository->size(), options.window,
-               options.max_attempts, options.heartbeat_ms, options.max_requests);
+  spdlog::info(
+      "coordinator {} on port {}: {} models, window {}, {} attempts, heartbeat {} ms, "
+      "at most {} requests",
+      RTDIFF_VERSION, d->port, d->repository->size(), options.window, options.max_attempts,
+      options.heartbeat_ms, options.max_requests);
   return std::unique_ptr<Coordinator>(new Coordinator(std::move(impl)));
 }
 

@@ -13,8 +13,8 @@
 #include <cstdio>
 #include <string>
 
-#include "server/coordinator.h"
 #include "common/base/host_port.h"
+#include "server/coordinator.h"
 
 namespace {
 
@@ -34,8 +34,12 @@ void GrpcLog(gpr_log_func_args* args) {
         spdlog::debug("grpc: {}", args->message);
       }
       break;
-    case GPR_LOG_SEVERITY_INFO: spdlog::debug("grpc: {}", args->message); break;
-    case GPR_LOG_SEVERITY_DEBUG: spdlog::trace("grpc: {}", args->message); break;
+    case GPR_LOG_SEVERITY_INFO:
+      spdlog::debug("grpc: {}", args->message);
+      break;
+    case GPR_LOG_SEVERITY_DEBUG:
+      spdlog::trace("grpc: {}", args->message);
+      break;
   }
 }
 

@@ -7,8 +7,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "common/rpc/job_assignment.h"
 #include "common/rpc/wire_format.h"
-#include "common/synthesis/synthesis_options.h"
 
 namespace rtdiff::server {
 namespace {
@@ -19,15 +19,15 @@ absl::Status CheckTrajectories(const TransitionBatch& batch) {
   for (size_t i = 0; i < batch.trajectories.size(); ++i) {
     const TrajectoryRecord& t = batch.trajectories[i];
     if (t.first_transition != next || t.length < 0) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "trajectory ", i, " starts at transition ", t.first_transition, " with length ",
-          t.length, "; expected it to start at ", next));
+      return absl::InvalidArgumentError(absl::StrCat("trajectory ", i, " starts at transition ",
+                                                     t.first_transition, " with length ", t.length,
+                                                     "; expected it to start at ", next));
     }
     next += t.length;
   }
   if (next != batch.size()) {
-    return absl::InvalidArgumentError(absl::StrCat("trajectories cover ", next, " of ",
-                                                   batch.size(), " transitions"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("trajectories cover ", next, " of ", batch.size(), " transitions"));
   }
   return absl::OkStatus();
 }
@@ -97,9 +97,9 @@ absl::StatusOr<std::string> JobScheduler::AddRequest(RequestSpec spec,
           "health status SERVING)");
     }
     if (static_cast<int64_t>(requests_.size()) >= options_.max_active_requests) {
-      return absl::ResourceExhaustedError(
-          absl::StrCat(requests_.size(), " requests are active, the limit (option `max_requests`) is ",
-                       options_.max_active_requests, "; retry later"));
+      return absl::ResourceExhaustedError(absl::StrCat(
+          requests_.size(), " requests are active, the limit (option `max_requests`) is ",
+          options_.max_active_requests, "; retry later"));
     }
     const uint64_t seq = next_request_seq_++;
     id = absl::StrCat(request_id_prefix_, "-", seq);
@@ -268,8 +268,7 @@ void JobScheduler::Complete(Request& r, Effects& fx) {
   r.state = RequestState::kComplete;
   r.summary.set_wall_seconds(absl::ToDoubleSeconds(options_.clock() - r.started));
   spdlog::info("request {}: complete, {} transitions from {} jobs ({} retried) in {:.3f} s", r.id,
-               r.delivered, r.summary.jobs(), r.summary.jobs_retried(),
-               r.summary.wall_seconds());
+               r.delivered, r.summary.jobs(), r.summary.jobs_retried(), r.summary.wall_seconds());
   Wake(r, fx);
 }
 
@@ -376,27 +375,16 @@ void JobScheduler::StartAttempt(Request& r, Job& job, WorkerSession session, Wor
   worker.running.insert(job.attempt_id);
 
   v1::CoordinatorMessage message;
-  v1::JobAssignment* a = message.mutable_job();
-  a->set_job_id(job.attempt_id);
-  a->set_request_id(r.id);
-  a->set_job_index(job.index);
-  a->set_request_seed(r.spec.seed);
-  a->set_model(r.spec.model);
-  a->set_checkpoint_digest(r.spec.checkpoint_digest);
-  *a->mutable_options() = r.spec.options;
-  if (r.spec.initial_states) {
-    const v1::InitialStates& all = *r.spec.initial_states;
-    const int64_t k = r.spec.states_per_job(), ds = all.obs_dim();
-    v1::InitialStates* mine = a->mutable_initial_states();
-    mine->set_rows(k);
-    mine->set_obs_dim(ds);
-    for (int64_t i = 0; i < k; ++i) {
-      const int64_t row = JobInitialStateRow(job.index, k, i, all.rows());
-      mine->mutable_values()->Add(all.values().begin() + row * ds,
-                                  all.values().begin() + (row + 1) * ds);
-      mine->add_terminal(all.terminal().empty() ? false : all.terminal(static_cast<int>(row)));
-    }
-  }
+  JobAssignmentSource source;
+  source.job_id = job.attempt_id;
+  source.request_id = r.id;
+  source.model = r.spec.model;
+  source.checkpoint_digest = r.spec.checkpoint_digest;
+  source.job_index = job.index;
+  source.request_seed = r.spec.seed;
+  source.options = &r.spec.options;
+  source.initial_states = r.spec.initial_states ? &*r.spec.initial_states : nullptr;
+  *message.mutable_job() = EncodeJobAssignment(source);
   fx.sends.emplace_back(worker.channel, std::move(message));
   spdlog::debug("request {} job {}: attempt {} on worker {}", r.id, job.index, job.attempt_id,
                 worker.name);
@@ -489,18 +477,17 @@ void JobScheduler::OnResult(WorkerSession session, const v1::JobResultChunk& chu
     absl::Status status =
         chunk.has_batch() ? AppendWireBatch(chunk.batch(), 0, &job->result) : absl::OkStatus();
     if (status.ok() && job->result.size() > r->spec.max_transitions_per_job()) {
-      status = absl::InvalidArgumentError(
-          absl::StrCat("result has ", job->result.size(), " transitions, a job yields at most ",
-                       r->spec.max_transitions_per_job()));
+      status = absl::InvalidArgumentError(absl::StrCat("result has ", job->result.size(),
+                                                       " transitions, a job yields at most ",
+                                                       r->spec.max_transitions_per_job()));
     }
     if (status.ok() && chunk.last()) status = CheckTrajectories(job->result);
     if (!status.ok()) {
       EndAttempt(chunk.job_id());
       if (options_.metrics != nullptr) options_.metrics->JobEnded(JobOutcome::kFailed);
       job->avoid = session;
-      Retry(*r, *job, absl::InvalidArgumentError(absl::StrCat("malformed result: ",
-                                                              status.message())),
-            fx);
+      Retry(*r, *job,
+            absl::InvalidArgumentError(absl::StrCat("malformed result: ", status.message())), fx);
     } else if (chunk.last()) {
       EndAttempt(chunk.job_id());
       job->state = JobState::kDone;
@@ -538,9 +525,8 @@ void JobScheduler::OnFailure(WorkerSession session, const v1::JobFailure& failur
     } else {
       Fail(*r,
            absl::Status(status.code(), absl::StrCat("job ", job->index, " of request ", r->id,
-                                                    " failed on worker ",
-                                                    workers_.at(session).name, ": ",
-                                                    failure.message())),
+                                                    " failed on worker ", workers_.at(session).name,
+                                                    ": ", failure.message())),
            fx);
     }
     AssignJobs(fx);
@@ -560,12 +546,12 @@ void JobScheduler::Tick() {
     }
     for (auto& [seq, r] : requests_) {
       if (r.state != RequestState::kActive) continue;
-      Fail(r,
-           absl::UnavailableError(absl::StrCat(
-               "no worker has been connected for ",
-               absl::FormatDuration(options_.no_worker_timeout), "; ", r.delivered, " of ",
-               r.spec.num_transitions, " transitions were delivered")),
-           fx);
+      Fail(
+          r,
+          absl::UnavailableError(absl::StrCat(
+              "no worker has been connected for ", absl::FormatDuration(options_.no_worker_timeout),
+              "; ", r.delivered, " of ", r.spec.num_transitions, " transitions were delivered")),
+          fx);
     }
   }
   fx.Run();

@@ -52,8 +52,8 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
-#include "common/synthesis/synthesis_options.h"
 #include "common/data/transition_batch.h"
+#include "common/synthesis/synthesis_options.h"
 #include "rtdiff/v1/worker.pb.h"
 #include "server/metrics.h"
 
@@ -90,7 +90,7 @@ struct RequestSpec {
   int64_t max_trajectory_length = 0;  // transitions per trajectory at most: L, or 1 (transition)
   int64_t num_transitions = 0;        // N > 0
   uint64_t seed = 0;
-  v1::SynthesisOptions options;       // every field set (defaults resolved)
+  v1::SynthesisOptions options;                     // every field set (defaults resolved)
   std::optional<v1::InitialStates> initial_states;  // job j takes rows [j·K, (j+1)·K) mod rows
 
   int64_t states_per_job() const { return options.states_per_job(); }
@@ -168,10 +168,10 @@ class JobScheduler {
     int64_t index = 0;
     JobState state = JobState::kQueued;
     int attempts = 0;
-    std::string attempt_id;      // of the current (or last) attempt
-    WorkerSession worker = 0;    // kRunning: where
+    std::string attempt_id;              // of the current (or last) attempt
+    WorkerSession worker = 0;            // kRunning: where
     std::optional<WorkerSession> avoid;  // the worker of the last failed attempt
-    TransitionBatch result;      // partial while kRunning, complete when kDone
+    TransitionBatch result;              // partial while kRunning, complete when kDone
     int64_t sampler_steps = 0;
   };
   enum class RequestState { kActive, kComplete, kFailed };
@@ -182,16 +182,16 @@ class JobScheduler {
     RequestState state = RequestState::kActive;
     absl::Status status;  // kFailed
     absl::Time started;
-    int64_t next_job = 0;       // next job index to create
-    int64_t next_delivery = 0;  // next job index to deliver
-    int64_t acked = 0;          // jobs whose output was fully written to the client
-    bool output_taken = false;  // an output is being written
+    int64_t next_job = 0;         // next job index to create
+    int64_t next_delivery = 0;    // next job index to deliver
+    int64_t acked = 0;            // jobs whose output was fully written to the client
+    bool output_taken = false;    // an output is being written
     std::map<int64_t, Job> jobs;  // created, not yet delivered
     std::deque<RequestOutput> outbox;
-    int64_t delivered = 0;      // transitions
-    int64_t barren_run = 0;     // consecutive jobs without a transition
-    int64_t jobs_done = 0;      // jobs completed (delivered or waiting), for the yield estimate
-    int64_t yield_done = 0;     // their transitions, before the cut at N
+    int64_t delivered = 0;   // transitions
+    int64_t barren_run = 0;  // consecutive jobs without a transition
+    int64_t jobs_done = 0;   // jobs completed (delivered or waiting), for the yield estimate
+    int64_t yield_done = 0;  // their transitions, before the cut at N
     bool summary_taken = false;
     v1::SynthesisSummary summary;
   };
@@ -220,8 +220,7 @@ class JobScheduler {
   void Advance(Request& r, Effects& fx) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void Deliver(Request& r, Job& job, Effects& fx) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void Complete(Request& r, Effects& fx) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  void Fail(Request& r, const absl::Status& status, Effects& fx)
-      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void Fail(Request& r, const absl::Status& status, Effects& fx) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void CancelJobs(Request& r, Effects& fx) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void Retry(Request& r, Job& job, const absl::Status& why, Effects& fx)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);

@@ -35,19 +35,19 @@ struct CoordinatorMetrics::Impl {
                                          .Help("Transitions streamed to clients")
                                          .Register(*registry)
                                          .Add({});
-  prometheus::Family<prometheus::Counter>& jobs =
-      prometheus::BuildCounter()
-          .Name("rtdiff_jobs_total")
-          .Help("Job attempts that ended, by outcome")
-          .Register(*registry);
+  prometheus::Family<prometheus::Counter>& jobs = prometheus::BuildCounter()
+                                                      .Name("rtdiff_jobs_total")
+                                                      .Help("Job attempts that ended, by outcome")
+                                                      .Register(*registry);
   prometheus::Counter& jobs_completed = jobs.Add({{"status", "completed"}});
   prometheus::Counter& jobs_failed = jobs.Add({{"status", "failed"}});
   prometheus::Counter& jobs_lost = jobs.Add({{"status", "lost"}});
   prometheus::Counter& jobs_cancelled = jobs.Add({{"status", "cancelled"}});
   prometheus::Counter& jobs_retried = prometheus::BuildCounter()
                                           .Name("rtdiff_jobs_retried_total")
-                                          .Help("Job attempts re-queued after a lost worker or "
-                                                "a retryable failure")
+                                          .Help(
+                                              "Job attempts re-queued after a lost worker or "
+                                              "a retryable failure")
                                           .Register(*registry)
                                           .Add({});
   prometheus::Gauge& workers = prometheus::BuildGauge()
@@ -65,8 +65,8 @@ struct CoordinatorMetrics::Impl {
           .Name("rtdiff_trajectory_length")
           .Help("Kept length (transitions) of delivered trajectories")
           .Register(*registry)
-          .Add({}, prometheus::Histogram::BucketBoundaries{0, 1, 2, 4, 8, 16, 32, 64, 128, 256,
-                                                           512});
+          .Add({},
+               prometheus::Histogram::BucketBoundaries{0, 1, 2, 4, 8, 16, 32, 64, 128, 256, 512});
   prometheus::Counter& sampler_steps = prometheus::BuildCounter()
                                            .Name("rtdiff_sampler_steps_total")
                                            .Help("Heun sampler steps run by completed jobs")
@@ -116,10 +116,18 @@ void CoordinatorMetrics::TransitionsDelivered(int64_t count) {
 
 void CoordinatorMetrics::JobEnded(JobOutcome outcome) {
   switch (outcome) {
-    case JobOutcome::kCompleted: impl_->jobs_completed.Increment(); break;
-    case JobOutcome::kFailed: impl_->jobs_failed.Increment(); break;
-    case JobOutcome::kLost: impl_->jobs_lost.Increment(); break;
-    case JobOutcome::kCancelled: impl_->jobs_cancelled.Increment(); break;
+    case JobOutcome::kCompleted:
+      impl_->jobs_completed.Increment();
+      break;
+    case JobOutcome::kFailed:
+      impl_->jobs_failed.Increment();
+      break;
+    case JobOutcome::kLost:
+      impl_->jobs_lost.Increment();
+      break;
+    case JobOutcome::kCancelled:
+      impl_->jobs_cancelled.Increment();
+      break;
   }
 }
 

@@ -2,10 +2,10 @@
 // no prometheus-cpp type appears in any other header.
 //
 // Families (base units, `_total` counters):
-//   rtdiff_requests_total{status}         finished Synthesize calls by status ("OK", "NOT_FOUND", …)
-//   rtdiff_request_duration_seconds       histogram of their wall time
-//   rtdiff_transitions_total              transitions streamed to clients
-//   rtdiff_jobs_total{status}             job attempts that ended: completed | failed | lost |
+//   rtdiff_requests_total{status}         finished Synthesize calls by status ("OK", "NOT_FOUND",
+//   …) rtdiff_request_duration_seconds       histogram of their wall time rtdiff_transitions_total
+//   transitions streamed to clients rtdiff_jobs_total{status}             job attempts that ended:
+//   completed | failed | lost |
 //                                         cancelled
 //   rtdiff_jobs_retried_total             attempts re-queued after a lost worker or a retryable
 //                                         failure

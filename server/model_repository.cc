@@ -10,8 +10,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
-#include "common/checkpoint/checkpoint_manifest.h"
 #include "common/base/sha256.h"
+#include "common/checkpoint/checkpoint_manifest.h"
 
 namespace rtdiff::server {
 namespace {
@@ -122,7 +122,8 @@ void ModelRepository::ScanLoop() {
       };
       // Unasked, a scan every background_interval; asked, one once min_rescan_interval has
       // passed since the last scan.
-      wake_mu_.AwaitWithDeadline(absl::Condition(&woken), LastScan() + options_.background_interval);
+      wake_mu_.AwaitWithDeadline(absl::Condition(&woken),
+                                 LastScan() + options_.background_interval);
       if (stopping_) return;
       wake_mu_.AwaitWithDeadline(absl::Condition(&stopping_),
                                  LastScan() + options_.min_rescan_interval);
@@ -155,7 +156,6 @@ absl::Time ModelRepository::LastScan() const {
   return last_scan_;
 }
 
-
 absl::Status ModelRepository::ScanLocked() {
   std::error_code ec;
   const fs::path root(root_);
@@ -179,9 +179,10 @@ absl::Status ModelRepository::ScanLocked() {
     const std::string name = name_dir.path().filename().string();
     const std::string name_key = name_dir.path().string();
     if (fs::exists(name_dir.path() / kManifestFile, ec) && scanned_.count(name_key) == 0) {
-      spdlog::warn("model repository: {} holds a checkpoint directly; checkpoints belong in "
-                   "{}/<name>/<version>/",
-                   name_dir.path().string(), root_);
+      spdlog::warn(
+          "model repository: {} holds a checkpoint directly; checkpoints belong in "
+          "{}/<name>/<version>/",
+          name_dir.path().string(), root_);
     }
     scanned[name_key] = {};  // remembered so the warning above is given once
     for (const fs::directory_entry& version_dir : fs::directory_iterator(name_dir.path(), ec)) {
@@ -278,9 +279,9 @@ absl::StatusOr<std::shared_ptr<const ModelEntry>> ModelRepository::Lookup(
     if (invalid == nullptr || VersionLess(invalid->version, s.version)) invalid = &s;
   }
   if (invalid != nullptr && (model == index->models.end() || !version.empty())) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("model '", wanted, "': the checkpoint in ", invalid->dir,
-                     " is invalid: ", invalid->reason.message()));
+    return absl::FailedPreconditionError(absl::StrCat("model '", wanted, "': the checkpoint in ",
+                                                      invalid->dir,
+                                                      " is invalid: ", invalid->reason.message()));
   }
   if (model != index->models.end()) {
     std::vector<std::string> versions;
@@ -290,9 +291,9 @@ absl::StatusOr<std::shared_ptr<const ModelEntry>> ModelRepository::Lookup(
   }
   std::vector<std::string> names;
   for (const auto& [n, versions] : index->models) names.push_back(n);
-  return absl::NotFoundError(absl::StrCat(
-      "model '", wanted, "' not found in the model repository ", root_, " (models: ",
-      names.empty() ? "none" : absl::StrJoin(names, ", "), ")"));
+  return absl::NotFoundError(
+      absl::StrCat("model '", wanted, "' not found in the model repository ", root_,
+                   " (models: ", names.empty() ? "none" : absl::StrJoin(names, ", "), ")"));
 }
 
 absl::StatusOr<std::shared_ptr<const ModelEntry>> ModelRepository::Resolve(

@@ -3,8 +3,8 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
-#include "common/rpc/wire_format.h"
 #include "common/env/env_reward.h"
+#include "common/rpc/wire_format.h"
 #include "common/synthesis/synthesis_options.h"
 
 namespace rtdiff::server {
@@ -20,14 +20,15 @@ absl::Status CheckInitialStates(const v1::InitialStates& s, int64_t obs_dim) {
                                                    ", the model's obs_dim is ", obs_dim));
   }
   if (s.values_size() != s.rows() * s.obs_dim()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("initial_states.values has ", s.values_size(), " values, expected rows · "
-                     "obs_dim = ", s.rows() * s.obs_dim()));
+    return absl::InvalidArgumentError(absl::StrCat("initial_states.values has ", s.values_size(),
+                                                   " values, expected rows · "
+                                                   "obs_dim = ",
+                                                   s.rows() * s.obs_dim()));
   }
   for (int i = 0; i < s.values_size(); ++i) {
     if (!std::isfinite(s.values(i))) {
-      return absl::InvalidArgumentError(absl::StrCat("initial_states.values[", i, "] (row ",
-                                                     i / obs_dim, ") is not finite"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("initial_states.values[", i, "] (row ", i / obs_dim, ") is not finite"));
     }
   }
   if (s.terminal_size() != 0 && s.terminal_size() != s.rows()) {
@@ -51,14 +52,14 @@ absl::StatusOr<RequestSpec> MakeRequestSpec(const v1::SynthesizeRequest& request
     return absl::InvalidArgumentError(absl::StrCat("options: ", status.message()));
   }
   if (options.states_per_job * options.noises_per_state > kMaxWindowsPerJob) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "options: states_per_job · noises_per_state must be <= ", kMaxWindowsPerJob, ", got ",
-        options.states_per_job, " · ", options.noises_per_state));
+    return absl::InvalidArgumentError(
+        absl::StrCat("options: states_per_job · noises_per_state must be <= ", kMaxWindowsPerJob,
+                     ", got ", options.states_per_job, " · ", options.noises_per_state));
   }
   if (options.sampling_steps > kMaxSamplingSteps) {
-    return absl::InvalidArgumentError(absl::StrCat("options: sampling_steps must be <= ",
-                                                   kMaxSamplingSteps, ", got ",
-                                                   options.sampling_steps));
+    return absl::InvalidArgumentError(
+        absl::StrCat("options: sampling_steps must be <= ", kMaxSamplingSteps, ", got ",
+                     options.sampling_steps));
   }
   const v1::ModelInfo& info = model.info;
   if (options.ood_truncation && !info.has_ood_detector()) {
@@ -66,9 +67,9 @@ absl::StatusOr<RequestSpec> MakeRequestSpec(const v1::SynthesizeRequest& request
   }
   if (options.rewards == RewardSource::kEnv) {
     if (absl::StatusOr<EnvReward> reward = EnvReward::ForEnv(info.env_name()); !reward.ok()) {
-      return absl::FailedPreconditionError(absl::StrCat(
-          "options.rewards = REWARD_SOURCE_ENV: model ", model.qualified_name(), ": ",
-          reward.status().message()));
+      return absl::FailedPreconditionError(
+          absl::StrCat("options.rewards = REWARD_SOURCE_ENV: model ", model.qualified_name(), ": ",
+                       reward.status().message()));
     }
   }
   RequestSpec spec;

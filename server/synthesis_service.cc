@@ -116,7 +116,8 @@ class SynthesizeReactor final : public grpc::ServerWriteReactor<v1::SynthesizeRe
         case RequestOutput::Kind::kNothing:
           return;
         case RequestOutput::Kind::kBatch:
-          for (v1::TransitionBatch& batch : ToWireBatches(out.batch, out.stream_offset, max_rows_)) {
+          for (v1::TransitionBatch& batch :
+               ToWireBatches(out.batch, out.stream_offset, max_rows_)) {
             if (batch.rows() == 0 && batch.trajectories_size() == 0) continue;
             *pending_.emplace_back().mutable_batch() = std::move(batch);
           }

@@ -137,7 +137,8 @@ class WorkerStreamReactor final
       outbox_.push_back(registered_message_);
       hold_writes_ = true;
     }
-    absl::StatusOr<WorkerSession> session = registry_->Register(in_.register_(), shared_from_this());
+    absl::StatusOr<WorkerSession> session =
+        registry_->Register(in_.register_(), shared_from_this());
     absl::MutexLock lock(&mu_);
     hold_writes_ = false;
     if (!session.ok()) {
@@ -255,16 +256,17 @@ class CheckpointReactor final : public grpc::ServerWriteReactor<v1::CheckpointCh
           const auto size = std::filesystem::file_size(f.path, ec);
           if (ec || static_cast<int64_t>(size) != f.bytes) {
             return absl::FailedPreconditionError(absl::StrCat(
-                f.path, " changed since the checkpoint was verified (", ec ? ec.message() :
-                absl::StrCat(size, " bytes, the manifest says ", f.bytes), ")"));
+                f.path, " changed since the checkpoint was verified (",
+                ec ? ec.message() : absl::StrCat(size, " bytes, the manifest says ", f.bytes),
+                ")"));
           }
           in_.open(f.path, std::ios::binary);
           if (!in_) return absl::FailedPreconditionError(absl::StrCat(f.path, ": cannot open"));
         }
         data.resize(static_cast<size_t>(n));
         if (n > 0 && !in_.read(data.data(), n)) {
-          return absl::FailedPreconditionError(absl::StrCat(f.path, ": read failed at offset ",
-                                                            offset_));
+          return absl::FailedPreconditionError(
+              absl::StrCat(f.path, ": read failed at offset ", offset_));
         }
       }
       chunk_.set_file_name(f.name);

@@ -38,19 +38,20 @@ absl::StatusOr<WorkerSession> WorkerRegistry::Register(const v1::RegisterWorker&
   absl::MutexLock lock(&mu_);
   for (auto it = workers_.begin(); it != workers_.end(); ++it) {
     if (it->second.info.worker_id == registration.worker_id()) {
-      it->second.channel->Close(absl::UnavailableError(
-          "replaced by a new connection of the same worker_id"));
+      it->second.channel->Close(
+          absl::UnavailableError("replaced by a new connection of the same worker_id"));
       RemoveLocked(it, "replaced by a new connection of the same worker_id");
       break;
     }
   }
   for (const auto& [session, entry] : workers_) {
     if (entry.info.threads != registration.threads()) {
-      spdlog::warn("worker {} computes with {} threads, worker {} with {}: results depend on the "
-                   "thread configuration, so streams may differ depending on which worker ran a "
-                   "job",
-                   registration.worker_id(), registration.threads(), entry.info.worker_id,
-                   entry.info.threads);
+      spdlog::warn(
+          "worker {} computes with {} threads, worker {} with {}: results depend on the "
+          "thread configuration, so streams may differ depending on which worker ran a "
+          "job",
+          registration.worker_id(), registration.threads(), entry.info.worker_id,
+          entry.info.threads);
       break;
     }
   }

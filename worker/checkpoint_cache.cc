@@ -21,11 +21,11 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_replace.h"
 #include "absl/strings/str_split.h"
-#include "common/rpc/wire_format.h"
-#include "common/checkpoint/checkpoint.h"
-#include "common/ood/ood_detector.h"
 #include "common/base/sha256.h"
 #include "common/base/status_macros.h"
+#include "common/checkpoint/checkpoint.h"
+#include "common/ood/ood_detector.h"
+#include "common/rpc/wire_format.h"
 #include "rtdiff/v1/worker.grpc.pb.h"
 
 namespace rtdiff {

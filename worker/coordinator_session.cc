@@ -241,7 +241,7 @@ void CoordinatorSession::HandleAssignment(const v1::JobAssignment& assignment,
     outcome.batch = status;
     Enqueue(generation, JobOutcomeMessages(assignment.job_id(), outcome));
   };
-  absl::StatusOr<JobSpec> spec = JobSpecFromAssignment(assignment);
+  absl::StatusOr<JobSpec> spec = DecodeJobAssignment(assignment);
   if (!spec.ok()) {
     spdlog::warn("job {} (request {}): bad assignment: {}", assignment.job_id(),
                  assignment.request_id(), std::string(spec.status().message()));

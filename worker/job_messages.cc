@@ -5,43 +5,6 @@
 
 namespace rtdiff {
 
-absl::StatusOr<JobSpec> JobSpecFromAssignment(const v1::JobAssignment& a) {
-  if (a.job_id().empty()) return absl::InvalidArgumentError("JobAssignment.job_id is empty");
-  JobSpec spec;
-  spec.job_id = a.job_id();
-  spec.request_id = a.request_id();
-  spec.job_index = a.job_index();
-  spec.request_seed = a.request_seed();
-  spec.model = a.model();
-  spec.checkpoint_digest = a.checkpoint_digest();
-  spec.options = FromWireOptions(a.options());
-  if (a.job_index() < 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("JobAssignment.job_index must be >= 0, got ", a.job_index()));
-  }
-  const v1::InitialStates& states = a.initial_states();
-  if (states.rows() > 0) {
-    if (states.obs_dim() <= 0 ||
-        static_cast<int64_t>(states.values_size()) != states.rows() * states.obs_dim()) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "JobAssignment.initial_states.values has ", states.values_size(), " values, expected ",
-          "rows ", states.rows(), " x obs_dim ", states.obs_dim()));
-    }
-    if (states.terminal_size() != 0 && states.terminal_size() != states.rows()) {
-      return absl::InvalidArgumentError(absl::StrCat("JobAssignment.initial_states.terminal has ",
-                                                     states.terminal_size(),
-                                                     " flags, expected 0 or ", states.rows()));
-    }
-    spec.initial_states = FloatMatrix(states.rows(), states.obs_dim());
-    std::copy(states.values().begin(), states.values().end(), spec.initial_states.data.begin());
-    spec.initial_terminal.assign(states.terminal().begin(), states.terminal().end());
-  } else if (states.rows() < 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("JobAssignment.initial_states.rows must be >= 0, got ", states.rows()));
-  }
-  return spec;
-}
-
 std::vector<v1::WorkerMessage> JobOutcomeMessages(const std::string& job_id,
                                                   const JobOutcome& outcome) {
   std::vector<v1::WorkerMessage> messages;

@@ -1,5 +1,5 @@
-// Conversions between the worker's jobs (JobSpec / JobOutcome) and the WorkerGateway messages
-// (proto/rtdiff/v1/worker.proto).
+// The worker's side of job results: a JobOutcome as WorkerGateway messages
+// (proto/rtdiff/v1/worker.proto). Assignments are decoded by common/rpc/job_assignment.h.
 //
 // A successful job becomes one or more JobResultChunk messages: the batch split by
 // ToWireBatches(batch, 0, MaxRowsPerMessage(obs_dim, action_dim)) (first_transition counts within
@@ -18,11 +18,6 @@
 #include "worker/job_runner.h"
 
 namespace rtdiff {
-
-// The job of an assignment. INVALID_ARGUMENT naming the field when it is malformed (no job id,
-// initial_states whose values do not fill rows × obs_dim or whose terminal flags are neither
-// empty nor one per row).
-[[nodiscard]] absl::StatusOr<JobSpec> JobSpecFromAssignment(const v1::JobAssignment& assignment);
 
 // The messages reporting `outcome` of job `job_id` (see the top of this file).
 std::vector<v1::WorkerMessage> JobOutcomeMessages(const std::string& job_id,

@@ -31,27 +31,11 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
+#include "common/rpc/job_assignment.h"
 #include "common/synthesis/synthesizer.h"
 #include "worker/worker_metrics.h"
 
 namespace rtdiff {
-
-// One job as assigned by the coordinator, in engine terms.
-struct JobSpec {
-  std::string job_id;      // unique among the runner's current jobs
-  std::string request_id;  // for logs
-  int64_t job_index = 0;
-  uint64_t request_seed = 0;
-  std::string model;              // name@version, for logs and checkpoint fetches
-  std::string checkpoint_digest;  // sha256 of the checkpoint's manifest.json
-  SynthesisOptions options;
-  // Explicit initial states [rows, obs_dim] and their terminal flags (empty = all false). When
-  // rows == 0 the job draws its states from the checkpoint's pool. Otherwise the job takes rows
-  // (job_index·K + i) mod rows for i < K (K = options.states_per_job): the same K states whether
-  // the array holds the request's states or exactly this job's K rows.
-  FloatMatrix initial_states;
-  std::vector<uint8_t> initial_terminal;
-};
 
 struct JobOutcome {
   absl::StatusOr<TransitionBatch> batch;  // CANCELLED when the job was cancelled

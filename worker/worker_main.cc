@@ -24,9 +24,9 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "common/runtime/compute_threads.h"
 #include "common/base/heap_tuning.h"
 #include "common/base/host_port.h"
+#include "common/runtime/compute_threads.h"
 #include "worker/checkpoint_cache.h"
 #include "worker/coordinator_session.h"
 #include "worker/health_server.h"
@@ -116,8 +116,9 @@ int main(int argc, char** argv) {
   if (absl::Status s = rtdiff::ValidateHostPort(coordinator, "--coordinator", 1); !s.ok()) {
     return Usage(std::string(s.message()));
   }
-  for (const auto& [flag, value] : {std::pair<const char*, const std::string&>{"--metrics-listen", metrics_listen},
-                                    std::pair<const char*, const std::string&>{"--health-listen", health_listen}}) {
+  for (const auto& [flag, value] :
+       {std::pair<const char*, const std::string&>{"--metrics-listen", metrics_listen},
+        std::pair<const char*, const std::string&>{"--health-listen", health_listen}}) {
     if (value.empty()) continue;
     if (absl::Status s = rtdiff::ValidateHostPort(value, flag); !s.ok()) {
       return Usage(std::string(s.message()));

@@ -17,3 +17,4 @@ rtdiff_cc_binary(NAME rtdiff OUTPUT_NAME rtdiff
 # <bin>/../share/rtdiff/ (override: RTDIFF_PLOT_SCRIPT).
 configure_file(plot_trajectories.py ${PROJECT_BINARY_DIR}/share/rtdiff/plot_trajectories.py COPYONLY)
 configure_file(plot_learning_curve.py ${PROJECT_BINARY_DIR}/share/rtdiff/plot_learning_curve.py COPYONLY)
+install(FILES plot_trajectories.py plot_learning_curve.py DESTINATION share/rtdiff)

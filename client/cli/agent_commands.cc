@@ -9,12 +9,12 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "client/rl/agent_training.h"
 #include "client/cli/cli_support.h"
 #include "client/cli/python_plot.h"
-#include "common/runtime/compute_threads.h"
+#include "client/rl/agent_training.h"
 #include "common/base/heap_tuning.h"
 #include "common/base/status_macros.h"
+#include "common/runtime/compute_threads.h"
 
 namespace rtdiff::cli {
 namespace {
@@ -44,9 +44,8 @@ absl::Status RunAgentTrain(AgentTrainFlags& f, int* exit_code) {
 
   ProgressBar bar(absl::StrCat("agent ", f.algo), o.steps);
   o.on_progress = [&bar](const TrainingProgress& p) {
-    std::string extra = p.last_score.has_value()
-                            ? absl::StrFormat("score %.1f", *p.last_score)
-                            : std::string("score -");
+    std::string extra = p.last_score.has_value() ? absl::StrFormat("score %.1f", *p.last_score)
+                                                 : std::string("score -");
     if (p.synthetic_transitions > 0) {
       absl::StrAppend(&extra, absl::StrFormat(" synth %d", p.synthetic_transitions));
     }
@@ -67,14 +66,14 @@ absl::Status RunAgentTrain(AgentTrainFlags& f, int* exit_code) {
     return s;
   }
   const AgentTrainingReport& r = *report;
-  std::printf("%s on %s: final score %.1f, best %.1f, %lld updates at %.0f updates/s; "
-              "%lld real + %lld synthetic transitions (%lld per batch of %lld); run in %s\n",
-              f.algo.c_str(), r.env_name.c_str(), r.final_score, r.best_score,
-              static_cast<long long>(r.updates), r.updates_per_s,
-              static_cast<long long>(r.real_transitions),
-              static_cast<long long>(r.synthetic_transitions),
-              static_cast<long long>(r.synthetic_per_batch), static_cast<long long>(o.batch),
-              o.out_dir.c_str());
+  std::printf(
+      "%s on %s: final score %.1f, best %.1f, %lld updates at %.0f updates/s; "
+      "%lld real + %lld synthetic transitions (%lld per batch of %lld); run in %s\n",
+      f.algo.c_str(), r.env_name.c_str(), r.final_score, r.best_score,
+      static_cast<long long>(r.updates), r.updates_per_s,
+      static_cast<long long>(r.real_transitions), static_cast<long long>(r.synthetic_transitions),
+      static_cast<long long>(r.synthetic_per_batch), static_cast<long long>(o.batch),
+      o.out_dir.c_str());
   if (f.plot) {
     const std::string dir = o.out_dir;
     RTDIFF_RETURN_IF_ERROR(RunPlotScript("plot_learning_curve.py", "RTDIFF_CURVE_PLOT_SCRIPT",
@@ -99,18 +98,23 @@ void RegisterAgentCommands(CLI::App& app, int* exit_code) {
   train->add_option("--algo", f->algo, "td3bc | iql")->default_val(f->algo);
   train->add_option("--data", o.data, "D4RL-format HDF5 dataset")->required();
   train->add_option("--env", o.env, "Evaluation env (default: the data file's env_name)");
-  train->add_option("--synthetic", o.synthetic, "Synthetic transitions (HDF5, e.g. from rtdiff synthesize)");
-  train->add_option("--server", o.server, "Coordinator HOST:PORT to stream synthetic transitions from");
+  train->add_option("--synthetic", o.synthetic,
+                    "Synthetic transitions (HDF5, e.g. from rtdiff synthesize)");
+  train->add_option("--server", o.server,
+                    "Coordinator HOST:PORT to stream synthetic transitions from");
   train->add_option("--model", o.model, "With --server: model name[@version]");
-  train->add_option("--num-transitions", o.num_transitions, "With --server: transitions to request (M)");
+  train->add_option("--num-transitions", o.num_transitions,
+                    "With --server: transitions to request (M)");
   train->add_option("--synthesis-seed", o.synthesis_seed, "With --server: request seed")
       ->default_val(o.synthesis_seed);
-  train->add_option("--stream-start", o.stream_start,
-                    "With --server: start updating once this many have arrived "
-                    "(0 = min(M, max(M/10, synthetic rows per batch)))")
+  train
+      ->add_option("--stream-start", o.stream_start,
+                   "With --server: start updating once this many have arrived "
+                   "(0 = min(M, max(M/10, synthetic rows per batch)))")
       ->default_val(o.stream_start);
-  train->add_option("--synthetic-ratio", o.synthetic_ratio,
-                    "Share of every batch drawn from the synthetic transitions")
+  train
+      ->add_option("--synthetic-ratio", o.synthetic_ratio,
+                   "Share of every batch drawn from the synthetic transitions")
       ->default_val(o.synthetic_ratio);
   train->add_option("--steps", o.steps, "Gradient updates")->default_val(o.steps);
   train->add_option("--eval-every", o.eval_every, "Evaluate every K updates (and after the last)")
@@ -121,8 +125,9 @@ void RegisterAgentCommands(CLI::App& app, int* exit_code) {
       ->default_val(o.seed);
   train->add_option("--batch", o.batch, "Batch size")->default_val(o.batch);
   train->add_option("--hidden", o.hidden, "Hidden width of every network")->default_val(o.hidden);
-  train->add_option("--threads", f->threads,
-                    "Compute threads (1 is fastest for these small networks: docs/performance.md)")
+  train
+      ->add_option("--threads", f->threads,
+                   "Compute threads (1 is fastest for these small networks: docs/performance.md)")
       ->default_val(f->threads);
   train->add_option("--out", o.out_dir, "Run directory (curve.csv, report.json)")->required();
   train->add_flag("--plot", f->plot, "Also draw RUN_DIR/curve.png");

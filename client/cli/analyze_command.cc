@@ -8,26 +8,25 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "client/cli/cli_support.h"
 #include "client/cli/python_plot.h"
+#include "common/analysis/synthesis_analysis.h"
+#include "common/base/rng.h"
+#include "common/base/status_macros.h"
 #include "common/checkpoint/checkpoint.h"
 #include "common/data/d4rl_hdf5.h"
+#include "common/data/synthetic_file.h"
 #include "common/env/env_registry.h"
 #include "common/env/maze_layout.h"
 #include "common/ood/ood_detector.h"
-#include "common/base/rng.h"
-#include "common/base/status_macros.h"
-#include "common/analysis/synthesis_analysis.h"
 #include "common/synthesis/synthesizer.h"
-#include "common/data/synthetic_file.h"
 
 namespace rtdiff::cli {
 namespace {
@@ -58,12 +57,11 @@ absl::Status RequireExists(const std::string& flag, const std::string& path) {
   return absl::OkStatus();
 }
 
-absl::Status DimsMismatch(const std::string& what, const std::string& flag,
-                          const std::string& path, int64_t got, const std::string& model,
-                          int64_t expected) {
+absl::Status DimsMismatch(const std::string& what, const std::string& flag, const std::string& path,
+                          int64_t got, const std::string& model, int64_t expected) {
   return absl::FailedPreconditionError(absl::StrCat("dims mismatch: ", flag, " ", path, " has ",
-                                                    what, " ", got, ", the model ", model,
-                                                    " has ", expected));
+                                                    what, " ", got, ", the model ", model, " has ",
+                                                    expected));
 }
 
 // Everything the analysis needs, loaded and checked against each other.
@@ -86,8 +84,8 @@ absl::StatusOr<Inputs> LoadInputs(const AnalyzeFlags& f) {
   const int64_t ds = spec.layout.obs_dim, da = spec.layout.action_dim;
   RTDIFF_ASSIGN_OR_RETURN(in.detector, LoadOodDetector(in.checkpoint));
   if (in.detector == nullptr) {
-    in.notes.push_back(absl::StrCat("the checkpoint has no ", kOodDetectorFile,
-                                    ": transition types skipped"));
+    in.notes.push_back(
+        absl::StrCat("the checkpoint has no ", kOodDetectorFile, ": transition types skipped"));
   }
 
   RTDIFF_ASSIGN_OR_RETURN(in.data, ReadD4rlFile(f.data));
@@ -146,12 +144,12 @@ nlohmann::json PlotPayload(const Inputs& in, const AnalyzeFlags& f) {
         }
       }
       // Cell (r, c) covers observation x ∈ [r + origin, r + origin + 1), y likewise with c.
-      payload["layout"] = {{"rows", layout->rows()},
-                           {"cols", layout->cols()},
-                           {"walls", walls},
-                           {"cell_origin", 1.0 - MazeLayout::kBodyOffset -
-                                               MazeLayout::kWallHalfSize},
-                           {"goal", {layout->goal().row, layout->goal().col}}};
+      payload["layout"] = {
+          {"rows", layout->rows()},
+          {"cols", layout->cols()},
+          {"walls", walls},
+          {"cell_origin", 1.0 - MazeLayout::kBodyOffset - MazeLayout::kWallHalfSize},
+          {"goal", {layout->goal().row, layout->goal().col}}};
     }
   }
   Rng rng(MixSeed(f.seed, 3));
@@ -182,8 +180,8 @@ nlohmann::json PlotPayload(const Inputs& in, const AnalyzeFlags& f) {
     for (int64_t t = span.begin; t < span.end; ++t) {
       points.push_back({s.observations.at(t, 0), s.observations.at(t, 1)});
     }
-    points.push_back({s.next_observations.at(span.end - 1, 0),
-                      s.next_observations.at(span.end - 1, 1)});
+    points.push_back(
+        {s.next_observations.at(span.end - 1, 0), s.next_observations.at(span.end - 1, 1)});
     nlohmann::json s0 = nullptr;  // the conditioning state: last in time for reverse
     if (spec.layout.direction == Direction::kReverse) s0 = span.length();
     if (spec.layout.direction == Direction::kForward) s0 = 0;
@@ -193,15 +191,15 @@ nlohmann::json PlotPayload(const Inputs& in, const AnalyzeFlags& f) {
   payload["title"] = absl::StrFormat(
       "%s, %s: %d synthetic transitions in %d trajectories (%d shown); %d dataset states",
       spec.env_name.empty() ? "env unknown" : spec.env_name, DirectionName(spec.layout.direction),
-      s.size(), s.trajectories.empty() ? total : static_cast<int64_t>(s.trajectories.size()),
-      shown, n);
+      s.size(), s.trajectories.empty() ? total : static_cast<int64_t>(s.trajectories.size()), shown,
+      n);
   return payload;
 }
 
 absl::Status WritePlot(const Inputs& in, const AnalyzeFlags& f) {
   if (in.data.obs_dim() < 2) {
-    return UsageError("--plot", absl::StrCat("needs positions (obs_dim >= 2), the data has ",
-                                             in.data.obs_dim()));
+    return UsageError(
+        "--plot", absl::StrCat("needs positions (obs_dim >= 2), the data has ", in.data.obs_dim()));
   }
   const std::string json_path = absl::StrCat(f.plot, ".tmp.", ::getpid(), ".json");
   {
@@ -280,15 +278,15 @@ nlohmann::json ReportJson(const AnalysisReport& r, const Inputs& in, const Analy
 
 void PrintReport(const AnalysisReport& r, const Inputs& in, const AnalyzeFlags& f) {
   const ModelSpec& spec = in.checkpoint.model->spec();
-  std::printf("%s: %lld synthetic transitions in %lld trajectories; model %s (%s, %s, horizon "
-              "%lld); dataset %s (%lld of %lld transitions used)\n",
-              f.synthetic.c_str(), static_cast<long long>(r.synthetic_transitions),
-              static_cast<long long>(r.trajectories), f.model.c_str(),
-              spec.env_name.empty() ? "env unknown" : spec.env_name.c_str(),
-              DirectionName(spec.layout.direction).c_str(),
-              static_cast<long long>(spec.layout.horizon), f.data.c_str(),
-              static_cast<long long>(r.real_transitions),
-              static_cast<long long>(r.real_transitions_total));
+  std::printf(
+      "%s: %lld synthetic transitions in %lld trajectories; model %s (%s, %s, horizon "
+      "%lld); dataset %s (%lld of %lld transitions used)\n",
+      f.synthetic.c_str(), static_cast<long long>(r.synthetic_transitions),
+      static_cast<long long>(r.trajectories), f.model.c_str(),
+      spec.env_name.empty() ? "env unknown" : spec.env_name.c_str(),
+      DirectionName(spec.layout.direction).c_str(), static_cast<long long>(spec.layout.horizon),
+      f.data.c_str(), static_cast<long long>(r.real_transitions),
+      static_cast<long long>(r.real_transitions_total));
   std::printf("fidelity: KS mean %.4f, correlation similarity %.4f (%lld dimension pairs)\n",
               r.ks_mean, r.corr_similarity, static_cast<long long>(r.corr_pairs));
   std::printf("  KS per dimension:");
@@ -299,35 +297,38 @@ void PrintReport(const AnalysisReport& r, const Inputs& in, const AnalyzeFlags& 
   if (r.model_error.has_value()) {
     const ModelErrorStats& m = *r.model_error;
     const ModelErrorStats& b = *r.real_model_error;
-    std::printf("model error |T(s,a) - s'|^2 (MuJoCo %s, %lld transitions): mean %.4g, median "
-                "%.4g; normalised (per-dim std, mean over dims) mean %.4g, median %.4g\n",
-                in.env->name.c_str(), static_cast<long long>(m.transitions), m.mean, m.median,
-                m.normalized_mean, m.normalized_median);
+    std::printf(
+        "model error |T(s,a) - s'|^2 (MuJoCo %s, %lld transitions): mean %.4g, median "
+        "%.4g; normalised (per-dim std, mean over dims) mean %.4g, median %.4g\n",
+        in.env->name.c_str(), static_cast<long long>(m.transitions), m.mean, m.median,
+        m.normalized_mean, m.normalized_median);
     std::printf("  dataset baseline (%lld transitions): mean %.3g, normalised mean %.3g\n",
                 static_cast<long long>(b.transitions), b.mean, b.normalized_mean);
-    std::printf("step length |s'_xy - s_xy|: mean %.4f, dataset %.4f (%.2fx)\n",
-                m.mean_step_length, b.mean_step_length,
-                m.mean_step_length / std::max(b.mean_step_length, 1e-12));
-    std::printf("wall penetration (s or s' > 0.02 inside a wall): %.2f%% of transitions, dataset "
-                "%.2f%%\n",
-                100 * m.wall_penetration, 100 * b.wall_penetration);
+    std::printf("step length |s'_xy - s_xy|: mean %.4f, dataset %.4f (%.2fx)\n", m.mean_step_length,
+                b.mean_step_length, m.mean_step_length / std::max(b.mean_step_length, 1e-12));
+    std::printf(
+        "wall penetration (s or s' > 0.02 inside a wall): %.2f%% of transitions, dataset "
+        "%.2f%%\n",
+        100 * m.wall_penetration, 100 * b.wall_penetration);
   } else {
     std::printf("model error: skipped\n");
   }
   if (r.transition_types.has_value()) {
     const TransitionTypeStats& t = *r.transition_types;
-    std::printf("transition types (in = d <= 1): In2In %.1f%%, In2Out %.1f%%, Out2In %.1f%%, "
-                "Out2Out %.1f%%; states with d > %.2g: %.2f%% of %lld\n",
-                100 * t.in2in, 100 * t.in2out, 100 * t.out2in, 100 * t.out2out, f.dis_m,
-                100 * t.states_beyond_dis_m, static_cast<long long>(t.states));
+    std::printf(
+        "transition types (in = d <= 1): In2In %.1f%%, In2Out %.1f%%, Out2In %.1f%%, "
+        "Out2Out %.1f%%; states with d > %.2g: %.2f%% of %lld\n",
+        100 * t.in2in, 100 * t.in2out, 100 * t.out2in, 100 * t.out2out, f.dis_m,
+        100 * t.states_beyond_dis_m, static_cast<long long>(t.states));
   } else {
     std::printf("transition types: skipped\n");
   }
   if (r.diversity.has_value()) {
-    std::printf("diversity (one initial state's trajectories): mean pairwise distance %.4f "
-                "(normalised RMS, %lld pairs in %lld groups)\n",
-                r.diversity->mean_pairwise_distance, static_cast<long long>(r.diversity->pairs),
-                static_cast<long long>(r.diversity->groups));
+    std::printf(
+        "diversity (one initial state's trajectories): mean pairwise distance %.4f "
+        "(normalised RMS, %lld pairs in %lld groups)\n",
+        r.diversity->mean_pairwise_distance, static_cast<long long>(r.diversity->pairs),
+        static_cast<long long>(r.diversity->groups));
   } else {
     std::printf("diversity: skipped (no two trajectories share an initial state)\n");
   }
@@ -362,10 +363,9 @@ absl::Status RunAnalyze(const AnalyzeFlags& f) {
   options.seed = f.seed;
   options.max_real_transitions = f.max_real_transitions;
   options.dis_m = f.dis_m;
-  RTDIFF_ASSIGN_OR_RETURN(
-      const AnalysisReport report,
-      AnalyzeSynthesis(in.data, in.synthetic, in.detector.get(),
-                       in.env.has_value() ? &*in.env : nullptr, options));
+  RTDIFF_ASSIGN_OR_RETURN(const AnalysisReport report,
+                          AnalyzeSynthesis(in.data, in.synthetic, in.detector.get(),
+                                           in.env.has_value() ? &*in.env : nullptr, options));
   if (!f.plot.empty()) RTDIFF_RETURN_IF_ERROR(WritePlot(in, f));
   PrintReport(report, in, f);
   if (f.json) std::printf("%s\n", ReportJson(report, in, f).dump().c_str());
@@ -388,8 +388,7 @@ void RegisterAnalyzeCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("--plot", f->plot, "Draw sample trajectories over the maze map to this PNG");
   cmd->add_option("--plot-trajectories", f->plot_trajectories, "Trajectories drawn by --plot")
       ->default_val(30);
-  cmd->add_option("--seed", f->seed, "Seeds the subsamples and the plotted sample")
-      ->default_val(0);
+  cmd->add_option("--seed", f->seed, "Seeds the subsamples and the plotted sample")->default_val(0);
   cmd->add_option("--max-real-transitions", f->max_real_transitions,
                   "Dataset transitions compared (a uniform subsample)")
       ->default_val(200000);

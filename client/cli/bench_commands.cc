@@ -2,19 +2,18 @@
 
 #include <cstdio>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <utility>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "absl/strings/str_cat.h"
 #include "bench/agent_benchmark.h"
 #include "bench/sampler_benchmark.h"
 #include "bench/service_benchmark.h"
 #include "client/cli/cli_support.h"
-#include "common/runtime/compute_threads.h"
 #include "common/base/status_macros.h"
+#include "common/runtime/compute_threads.h"
 
 namespace rtdiff::cli {
 namespace {
@@ -29,31 +28,31 @@ struct SamplerFlags {
 absl::Status CheckFlags(const SamplerFlags& f) {
   const SamplerBenchOptions& o = f.options;
   for (auto [flag, value] :
-       {std::pair{"--width", o.width}, std::pair{"--depth", o.depth},
-        std::pair{"--batch", o.batch}, std::pair{"--horizon", o.horizon},
-        std::pair{"--steps", o.steps}, std::pair{"--repeats", o.repeats},
-        std::pair{"--training-steps", o.training_steps}}) {
+       {std::pair{"--width", o.width}, std::pair{"--depth", o.depth}, std::pair{"--batch", o.batch},
+        std::pair{"--horizon", o.horizon}, std::pair{"--steps", o.steps},
+        std::pair{"--repeats", o.repeats}, std::pair{"--training-steps", o.training_steps}}) {
     if (value < 1) return UsageError(flag, absl::StrCat("must be > 0, got ", value));
   }
   if (f.threads < 0) {
     return UsageError("--threads", absl::StrCat("must be >= 0 (0 = cores), got ", f.threads));
   }
   if (f.torch_threads < 0) {
-    return UsageError("--torch-threads",
-                      absl::StrCat("must be >= 0 (0 = the --threads setting), got ",
-                                   f.torch_threads));
+    return UsageError(
+        "--torch-threads",
+        absl::StrCat("must be >= 0 (0 = the --threads setting), got ", f.torch_threads));
   }
   return absl::OkStatus();
 }
 
 void PrintTable(const SamplerBenchResult& r) {
   const SamplerBenchOptions& o = r.options;
-  std::printf("sampler benchmark: W=%lld depth=%lld batch=%lld horizon=%lld (sample dim %lld), "
-              "%lld Heun steps = %lld evaluations, best of %lld\n",
-              static_cast<long long>(o.width), static_cast<long long>(o.depth),
-              static_cast<long long>(o.batch), static_cast<long long>(o.horizon),
-              static_cast<long long>(r.sample_dim), static_cast<long long>(o.steps),
-              static_cast<long long>(r.evaluations), static_cast<long long>(o.repeats));
+  std::printf(
+      "sampler benchmark: W=%lld depth=%lld batch=%lld horizon=%lld (sample dim %lld), "
+      "%lld Heun steps = %lld evaluations, best of %lld\n",
+      static_cast<long long>(o.width), static_cast<long long>(o.depth),
+      static_cast<long long>(o.batch), static_cast<long long>(o.horizon),
+      static_cast<long long>(r.sample_dim), static_cast<long long>(o.steps),
+      static_cast<long long>(r.evaluations), static_cast<long long>(o.repeats));
   std::printf("threads: %d configured, LibTorch intra-op %d; BLAS: %s\n", r.threads,
               r.torch_intra_op_threads, r.blas.c_str());
   std::printf("  %-56s %10s %9s %7s\n", "measurement", "ms/eval", "GFLOP/s", "vs mm");
@@ -149,42 +148,46 @@ absl::Status RunService(const ServiceFlags& f) {
   const ServiceBenchOptions& o = f.options;
   if (o.workers < 1) return UsageError("--workers", absl::StrCat("must be >= 1, got ", o.workers));
   if (o.threads < 0) {
-    return UsageError("--threads", absl::StrCat("must be >= 0 (0 = cores / workers), got ", o.threads));
+    return UsageError("--threads",
+                      absl::StrCat("must be >= 0 (0 = cores / workers), got ", o.threads));
   }
   if (o.repeats < 1) return UsageError("--repeats", absl::StrCat("must be >= 1, got ", o.repeats));
-  for (auto [flag, value] : {std::pair{"--num-transitions", o.num_transitions},
-                             std::pair{"--steps", o.sampling_steps},
-                             std::pair{"--stream-transitions", o.stream_transitions}}) {
+  for (auto [flag, value] :
+       {std::pair{"--num-transitions", o.num_transitions}, std::pair{"--steps", o.sampling_steps},
+        std::pair{"--stream-transitions", o.stream_transitions}}) {
     if (value < 1) return UsageError(flag, absl::StrCat("must be > 0, got ", value));
   }
   RTDIFF_ASSIGN_OR_RETURN(ServiceBenchResult r, RunServiceBenchmark(o));
   const ServiceBenchOptions& ro = r.options;
-  std::printf("service benchmark: %s, %lld transitions at %lld Heun steps (OOD truncation %s), "
-              "seed %llu; %d worker(s) x %d compute threads, in-process %d threads\n",
-              r.model.c_str(), static_cast<long long>(ro.num_transitions),
-              static_cast<long long>(ro.sampling_steps), r.ood_truncation ? "on" : "off",
-              static_cast<unsigned long long>(ro.seed), ro.workers, ro.threads,
-              ro.workers * ro.threads);
+  std::printf(
+      "service benchmark: %s, %lld transitions at %lld Heun steps (OOD truncation %s), "
+      "seed %llu; %d worker(s) x %d compute threads, in-process %d threads\n",
+      r.model.c_str(), static_cast<long long>(ro.num_transitions),
+      static_cast<long long>(ro.sampling_steps), r.ood_truncation ? "on" : "off",
+      static_cast<unsigned long long>(ro.seed), ro.workers, ro.threads, ro.workers * ro.threads);
   std::printf("  %-40s %10.3f s %14.0f transitions/s\n", "in-process Synthesizer",
               r.inprocess_seconds, r.inprocess_transitions_per_s);
   std::printf("  %-40s %10.3f s %14.0f transitions/s\n", "coordinator + workers (loopback)",
               r.e2e_seconds, r.e2e_transitions_per_s);
-  std::printf("  e2e_over_inprocess %.3f; first batch after %.1f ms (cold workers: %.1f ms); "
-              "outputs %s\n",
-              r.e2e_over_inprocess, r.first_batch_ms, r.cold_first_batch_ms,
-              !r.identical.has_value() ? "not compared (threads differ)"
-              : *r.identical           ? "bit-identical"
-                                       : "DIFFER");
-  std::printf("  streaming (trivially fast job): %lld transitions in %.3f s = %.2fM transitions/s "
-              "(%lld client batches); the same jobs in-process alone: %.2fM transitions/s\n",
-              static_cast<long long>(ro.stream_transitions), r.stream_seconds,
-              r.stream_transitions_per_s / 1e6, static_cast<long long>(r.stream_messages),
-              r.stream_job_transitions_per_s / 1e6);
+  std::printf(
+      "  e2e_over_inprocess %.3f; first batch after %.1f ms (cold workers: %.1f ms); "
+      "outputs %s\n",
+      r.e2e_over_inprocess, r.first_batch_ms, r.cold_first_batch_ms,
+      !r.identical.has_value() ? "not compared (threads differ)"
+      : *r.identical           ? "bit-identical"
+                               : "DIFFER");
+  std::printf(
+      "  streaming (trivially fast job): %lld transitions in %.3f s = %.2fM transitions/s "
+      "(%lld client batches); the same jobs in-process alone: %.2fM transitions/s\n",
+      static_cast<long long>(ro.stream_transitions), r.stream_seconds,
+      r.stream_transitions_per_s / 1e6, static_cast<long long>(r.stream_messages),
+      r.stream_job_transitions_per_s / 1e6);
   const double per_m = 1e6 / static_cast<double>(ro.stream_transitions);
-  std::printf("  streaming CPU per million transitions: workers %.3f s, coordinator %.3f s, client "
-              "%.3f s\n",
-              r.stream_cpu_seconds_workers * per_m, r.stream_cpu_seconds_coordinator * per_m,
-              r.stream_cpu_seconds_client * per_m);
+  std::printf(
+      "  streaming CPU per million transitions: workers %.3f s, coordinator %.3f s, client "
+      "%.3f s\n",
+      r.stream_cpu_seconds_workers * per_m, r.stream_cpu_seconds_coordinator * per_m,
+      r.stream_cpu_seconds_client * per_m);
   if (f.json) {
     nlohmann::json j = {{"model", r.model},
                         {"workers", ro.workers},
@@ -206,7 +209,8 @@ absl::Status RunService(const ServiceFlags& f) {
                         {"stream_cpu_seconds_workers", r.stream_cpu_seconds_workers},
                         {"stream_cpu_seconds_coordinator", r.stream_cpu_seconds_coordinator},
                         {"stream_cpu_seconds_client", r.stream_cpu_seconds_client}};
-    j["identical"] = r.identical.has_value() ? nlohmann::json(*r.identical) : nlohmann::json(nullptr);
+    j["identical"] =
+        r.identical.has_value() ? nlohmann::json(*r.identical) : nlohmann::json(nullptr);
     std::printf("%s\n", j.dump().c_str());
   }
   if (r.identical.has_value() && !*r.identical) {
@@ -232,11 +236,12 @@ absl::Status RunAgentBench(const AgentFlags& f) {
   }
   if (o.warmup < 0) return UsageError("--warmup", absl::StrCat("must be >= 0, got ", o.warmup));
   RTDIFF_ASSIGN_OR_RETURN(const AgentBenchResult r, RunAgentBenchmark(o));
-  std::printf("agent benchmark: %s, batch %lld, hidden %lld, obs %lld, action %lld, %lld updates "
-              "(+%lld warm-up) per agent, 1 compute thread per agent\n",
-              o.algo.c_str(), static_cast<long long>(o.batch), static_cast<long long>(o.hidden),
-              static_cast<long long>(o.obs_dim), static_cast<long long>(o.action_dim),
-              static_cast<long long>(o.updates), static_cast<long long>(o.warmup));
+  std::printf(
+      "agent benchmark: %s, batch %lld, hidden %lld, obs %lld, action %lld, %lld updates "
+      "(+%lld warm-up) per agent, 1 compute thread per agent\n",
+      o.algo.c_str(), static_cast<long long>(o.batch), static_cast<long long>(o.hidden),
+      static_cast<long long>(o.obs_dim), static_cast<long long>(o.action_dim),
+      static_cast<long long>(o.updates), static_cast<long long>(o.warmup));
   if (r.untuned_single_updates_per_s > 0) {
     std::printf("  one agent, glibc heap:      %8.1f updates/s\n", r.untuned_single_updates_per_s);
   }
@@ -301,23 +306,27 @@ void RegisterBenchCommands(CLI::App& app, int* exit_code) {
   auto sf = std::make_shared<ServiceFlags>();
   ServiceBenchOptions& so = sf->options;
   CLI::App* service = bench->add_subcommand(
-      "service", "In-process synthesis vs the same request through coordinator + workers, and "
-                 "the streaming path with a trivially fast job");
+      "service",
+      "In-process synthesis vs the same request through coordinator + workers, and "
+      "the streaming path with a trivially fast job");
   service->add_option("--workers", so.workers, "rtdiff-worker processes")->default_val(so.workers);
   service->add_option("--threads", so.threads, "Compute threads per worker (0 = cores / workers)")
       ->default_val(0);
   service->add_option("--model", so.model,
                       "Checkpoint directory (default: an untrained W1024 depth-6 Maze2D model)");
-  service->add_option("--num-transitions", so.num_transitions, "Transitions of the compared request")
+  service
+      ->add_option("--num-transitions", so.num_transitions, "Transitions of the compared request")
       ->default_val(so.num_transitions);
   service->add_option("--steps", so.sampling_steps, "Heun steps of the compared request")
       ->default_val(so.sampling_steps);
   service->add_option("--seed", so.seed, "Request seed")->default_val(so.seed);
-  service->add_option("--repeats", so.repeats,
-                      "In-process and service runs, alternated; the best of each is reported")
+  service
+      ->add_option("--repeats", so.repeats,
+                   "In-process and service runs, alternated; the best of each is reported")
       ->default_val(so.repeats);
-  service->add_option("--stream-transitions", so.stream_transitions,
-                      "Transitions of the streaming run")
+  service
+      ->add_option("--stream-transitions", so.stream_transitions,
+                   "Transitions of the streaming run")
       ->default_val(so.stream_transitions);
   service->add_flag("--json", sf->json, "Print one JSON object on the last line");
   service->callback([sf, exit_code] { *exit_code = ReportAndExitCode(RunService(*sf)); });
@@ -328,7 +337,8 @@ void RegisterBenchCommands(CLI::App& app, int* exit_code) {
       "agent", "TD3+BC / IQL updates per second, one agent alone and several seeds at once");
   agent->add_option("--algo", ao.algo, "td3bc | iql")->default_val(ao.algo);
   agent->add_option("--updates", ao.updates, "Timed updates per agent")->default_val(ao.updates);
-  agent->add_option("--warmup", ao.warmup, "Untimed updates per agent first")->default_val(ao.warmup);
+  agent->add_option("--warmup", ao.warmup, "Untimed updates per agent first")
+      ->default_val(ao.warmup);
   agent->add_option("--batch", ao.batch, "Batch size")->default_val(ao.batch);
   agent->add_option("--hidden", ao.hidden, "Hidden width of every network")->default_val(ao.hidden);
   agent->add_option("--concurrent", ao.concurrent, "Agents (seeds) training at once")

@@ -3,8 +3,8 @@
 #include <unistd.h>
 
 #include <cstdio>
-#include <utility>
 #include <filesystem>
+#include <utility>
 
 #include "absl/strings/cord.h"
 #include "absl/strings/match.h"
@@ -68,14 +68,12 @@ absl::Status CheckOutputPathWritable(const std::string& flag, const std::string&
   fs::path dir = fs::path(path).parent_path();
   if (dir.empty()) dir = ".";
   if (!fs::is_directory(dir, ec)) {
-    return absl::FailedPreconditionError(
-        absl::StrCat(flag, ": cannot write '", path, "': directory '", dir.string(),
-                     "' does not exist"));
+    return absl::FailedPreconditionError(absl::StrCat(
+        flag, ": cannot write '", path, "': directory '", dir.string(), "' does not exist"));
   }
   if (access(dir.c_str(), W_OK) != 0) {
-    return absl::PermissionDeniedError(absl::StrCat(flag, ": cannot write '", path,
-                                                    "': directory '", dir.string(),
-                                                    "' is not writable"));
+    return absl::PermissionDeniedError(absl::StrCat(
+        flag, ": cannot write '", path, "': directory '", dir.string(), "' is not writable"));
   }
   return absl::OkStatus();
 }

@@ -4,20 +4,19 @@
 #include <chrono>
 #include <cstdio>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <numeric>
 #include <string>
-
-#include <nlohmann/json.hpp>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "client/cli/cli_support.h"
-#include "common/data/d4rl_hdf5.h"
-#include "common/env/env_registry.h"
-#include "common/env/maze2d_dataset_generator.h"
 #include "common/analysis/simulator_correction.h"
 #include "common/base/status_macros.h"
+#include "common/data/d4rl_hdf5.h"
 #include "common/data/synthetic_file.h"
+#include "common/env/env_registry.h"
+#include "common/env/maze2d_dataset_generator.h"
 
 namespace rtdiff::cli {
 namespace {
@@ -32,8 +31,9 @@ struct GenerateFlags {
 
 absl::Status RunGenerate(const GenerateFlags& flags, bool steps_given) {
   absl::StatusOr<EnvSpec> spec = FindEnvSpec(flags.env);
-  if (!spec.ok()) return AsUsageError(absl::InvalidArgumentError(
-      absl::StrCat("--env: ", spec.status().message())));
+  if (!spec.ok())
+    return AsUsageError(
+        absl::InvalidArgumentError(absl::StrCat("--env: ", spec.status().message())));
   if (steps_given && flags.steps <= 0) {
     return UsageError("--steps", absl::StrCat("must be > 0, got ", flags.steps));
   }
@@ -54,8 +54,8 @@ absl::Status RunGenerate(const GenerateFlags& flags, bool steps_given) {
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   RTDIFF_RETURN_IF_ERROR(WriteD4rlFile(flags.out, dataset));
-  std::printf("wrote %s: %lld steps of %s, %zu episodes, generated in %.1f s\n",
-              flags.out.c_str(), static_cast<long long>(dataset.size()), spec->name.c_str(),
+  std::printf("wrote %s: %lld steps of %s, %zu episodes, generated in %.1f s\n", flags.out.c_str(),
+              static_cast<long long>(dataset.size()), spec->name.c_str(),
               SplitEpisodes(dataset).size(), seconds);
   return absl::OkStatus();
 }
@@ -127,13 +127,12 @@ absl::Status RunInspect(const std::string& path, bool json) {
               d.env_name.empty() ? "" : " of ", d.env_name.c_str());
   for (const auto& [key, shape] : shapes.items()) {
     const bool flag = key == "terminals" || key == "timeouts";
-    std::printf("  %-18s %-14s %s\n", key.c_str(), shape.dump().c_str(),
-                flag ? "bool" : "float32");
+    std::printf("  %-18s %-14s %s\n", key.c_str(), shape.dump().c_str(), flag ? "bool" : "float32");
   }
-  std::printf("episodes: %zu (length min %lld, mean %.1f, max %lld); terminals %lld, timeouts %lld\n",
-              episodes.size(), static_cast<long long>(min_len), mean_len,
-              static_cast<long long>(max_len), static_cast<long long>(terminals),
-              static_cast<long long>(timeouts));
+  std::printf(
+      "episodes: %zu (length min %lld, mean %.1f, max %lld); terminals %lld, timeouts %lld\n",
+      episodes.size(), static_cast<long long>(min_len), mean_len, static_cast<long long>(max_len),
+      static_cast<long long>(terminals), static_cast<long long>(timeouts));
   PrintStats("observations", d.observations);
   PrintStats("actions", d.actions);
   std::printf("reward sum: %.6g (mean %.6g per step)\n", reward_sum,
@@ -154,7 +153,8 @@ absl::Status RunResimulate(const ResimulateFlags& f) {
   RTDIFF_ASSIGN_OR_RETURN(TransitionBatch batch, ReadSyntheticFile(f.synthetic, &file_env));
   const std::string env_name = f.env.empty() ? file_env : f.env;
   if (env_name.empty()) {
-    return UsageError("--env", absl::StrCat(f.synthetic, " does not name its environment; say "
+    return UsageError("--env", absl::StrCat(f.synthetic,
+                                            " does not name its environment; say "
                                             "which one, e.g. --env maze2d-umaze"));
   }
   absl::StatusOr<EnvSpec> spec = FindEnvSpec(env_name);
@@ -166,10 +166,10 @@ absl::Status RunResimulate(const ResimulateFlags& f) {
     return absl::Status(corrected.code(), absl::StrCat(f.synthetic, ": ", corrected.message()));
   }
   RTDIFF_RETURN_IF_ERROR(WriteSyntheticFile(f.out, spec->name, batch));
-  std::printf("wrote %s: %lld transitions of %s with s' from MuJoCo and rewards from %s's reward "
-              "function (diagnostic, not the paper's method)\n",
-              f.out.c_str(), static_cast<long long>(batch.size()), f.synthetic.c_str(),
-              spec->name.c_str());
+  std::printf(
+      "wrote %s: %lld transitions of %s with s' from MuJoCo and rewards from %s's reward "
+      "function (diagnostic, not the paper's method)\n",
+      f.out.c_str(), static_cast<long long>(batch.size()), f.synthetic.c_str(), spec->name.c_str());
   return absl::OkStatus();
 }
 
@@ -186,8 +186,9 @@ void RegisterDatasetCommands(CLI::App& app, int* exit_code) {
   CLI::Option* steps = generate->add_option(
       "--steps", gen_flags->steps, "Rows to generate (default: D4RL's size, 1M for umaze)");
   generate->add_option("--seed", gen_flags->seed, "Random seed")->default_val(0);
-  generate->add_option("--action-noise", gen_flags->action_noise,
-                       "Std of Gaussian action noise (D4RL's noisy datasets: 0.5)")
+  generate
+      ->add_option("--action-noise", gen_flags->action_noise,
+                   "Std of Gaussian action noise (D4RL's noisy datasets: 0.5)")
       ->default_val(0.0);
   generate->add_option("--out", gen_flags->out, "Output HDF5 file")->required();
   generate->callback([gen_flags, steps, exit_code] {

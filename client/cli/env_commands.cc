@@ -2,17 +2,16 @@
 
 #include <cstdio>
 #include <memory>
-#include <string>
-
 #include <nlohmann/json.hpp>
+#include <string>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "client/cli/cli_support.h"
+#include "common/base/status_macros.h"
 #include "common/env/env_registry.h"
 #include "common/env/maze2d_env.h"
 #include "common/env/policy_evaluation.h"
-#include "common/base/status_macros.h"
 
 namespace rtdiff::cli {
 namespace {
@@ -45,11 +44,12 @@ absl::Status RunRollout(const RolloutFlags& flags) {
   options.episodes = flags.episodes;
   options.seed = flags.seed;
   RTDIFF_ASSIGN_OR_RETURN(EvaluationSummary summary, EvaluatePolicy(*env, **policy, options));
-  std::printf("%s, policy %s, %d episodes of %d steps: return %.2f ± %.2f (std; stderr %.2f), "
-              "normalized score %.1f ± %.1f (stderr)\n",
-              spec->name.c_str(), flags.policy.c_str(), flags.episodes, spec->max_episode_steps,
-              summary.mean_return, summary.std_return, summary.stderr_return,
-              summary.normalized_score, summary.normalized_stderr);
+  std::printf(
+      "%s, policy %s, %d episodes of %d steps: return %.2f ± %.2f (std; stderr %.2f), "
+      "normalized score %.1f ± %.1f (stderr)\n",
+      spec->name.c_str(), flags.policy.c_str(), flags.episodes, spec->max_episode_steps,
+      summary.mean_return, summary.std_return, summary.stderr_return, summary.normalized_score,
+      summary.normalized_stderr);
   if (flags.json) {
     const nlohmann::json out = {
         {"env", spec->name},
@@ -76,8 +76,7 @@ void RegisterEnvCommands(CLI::App& app, int* exit_code) {
   env->require_subcommand(1);
 
   auto flags = std::make_shared<RolloutFlags>();
-  CLI::App* rollout =
-      env->add_subcommand("rollout", "Score a built-in policy the way D4RL does");
+  CLI::App* rollout = env->add_subcommand("rollout", "Score a built-in policy the way D4RL does");
   rollout->add_option("--env", flags->env, "Environment, e.g. maze2d-umaze")->required();
   rollout
       ->add_option("--policy", flags->policy,

@@ -10,11 +10,11 @@
 
 #include "absl/strings/str_cat.h"
 #include "client/cli/cli_support.h"
+#include "common/base/status_macros.h"
 #include "common/checkpoint/checkpoint.h"
 #include "common/data/d4rl_hdf5.h"
 #include "common/env/danger_strip_env.h"
 #include "common/ood/ood_detector.h"
-#include "common/base/status_macros.h"
 #include "common/synthesis/synthesizer.h"
 
 namespace rtdiff::cli {

@@ -8,8 +8,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "client/cli/cli_support.h"
-#include "common/checkpoint/checkpoint.h"
 #include "common/base/status_macros.h"
+#include "common/checkpoint/checkpoint.h"
 
 namespace rtdiff::cli {
 namespace {

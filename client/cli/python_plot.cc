@@ -82,10 +82,9 @@ absl::Status RunScript(const std::string& script, const std::string& input_path,
                      " (install Debian's python3-matplotlib); no plot written"));
   }
   if (code != 0) {
-    return absl::InternalError(absl::StrCat("--plot: ", script, " failed (",
-                                            WIFEXITED(status) ? "exit " : "signal ",
-                                            WIFEXITED(status) ? code : WTERMSIG(status),
-                                            "); no plot written"));
+    return absl::InternalError(
+        absl::StrCat("--plot: ", script, " failed (", WIFEXITED(status) ? "exit " : "signal ",
+                     WIFEXITED(status) ? code : WTERMSIG(status), "); no plot written"));
   }
   if (!HasPngSignature(png_path)) {
     return absl::InternalError(
@@ -106,8 +105,8 @@ absl::Status RunPlotScript(const std::string& script_name, const std::string& ov
   if (status.ok()) {
     fs::rename(temp_png, png_path, ec);
     if (ec) {
-      status = absl::InternalError(absl::StrCat("--plot: cannot rename ", temp_png, " to ",
-                                                png_path, ": ", ec.message()));
+      status = absl::InternalError(
+          absl::StrCat("--plot: cannot rename ", temp_png, " to ", png_path, ": ", ec.message()));
     }
   }
   if (!status.ok()) fs::remove(temp_png, ec);

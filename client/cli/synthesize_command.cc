@@ -8,12 +8,12 @@
 
 #include "absl/strings/str_cat.h"
 #include "client/cli/cli_support.h"
-#include "common/checkpoint/checkpoint.h"
-#include "common/runtime/compute_threads.h"
 #include "client/lib/synthesis_client.h"
-#include "common/synthesis/synthesizer.h"
-#include "common/data/synthetic_file.h"
 #include "common/base/status_macros.h"
+#include "common/checkpoint/checkpoint.h"
+#include "common/data/synthetic_file.h"
+#include "common/runtime/compute_threads.h"
+#include "common/synthesis/synthesizer.h"
 
 namespace rtdiff::cli {
 namespace {
@@ -43,7 +43,8 @@ absl::Status RunRemote(const SynthesizeFlags& f, const SynthesisOptions& options
   if (!(f.deadline_s > 0)) {
     return UsageError("--deadline", absl::StrCat("must be > 0 seconds, got ", f.deadline_s));
   }
-  RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<SynthesisClient> client, SynthesisClient::Create(f.server));
+  RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<SynthesisClient> client,
+                          SynthesisClient::Create(f.server));
   absl::StatusOr<RemoteModelInfo> info = client->GetModel(f.model);
   if (!info.ok()) {
     return absl::Status(info.status().code(),
@@ -69,13 +70,13 @@ absl::Status RunRemote(const SynthesizeFlags& f, const SynthesisOptions& options
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   RTDIFF_RETURN_IF_ERROR(WriteSyntheticFile(f.out, info->env_name, *batch));
-  std::printf("wrote %s: %lld transitions from %lld trajectories via %s (%s, %lld jobs, %lld "
-              "retried, %lld cut by the OOD detector) in %.1f s (%.0f transitions/s)\n",
-              f.out.c_str(), static_cast<long long>(batch->size()),
-              static_cast<long long>(summary.trajectories), f.server.c_str(),
-              summary.model.c_str(), static_cast<long long>(summary.jobs),
-              static_cast<long long>(summary.jobs_retried),
-              static_cast<long long>(summary.truncated), seconds, batch->size() / seconds);
+  std::printf(
+      "wrote %s: %lld transitions from %lld trajectories via %s (%s, %lld jobs, %lld "
+      "retried, %lld cut by the OOD detector) in %.1f s (%.0f transitions/s)\n",
+      f.out.c_str(), static_cast<long long>(batch->size()),
+      static_cast<long long>(summary.trajectories), f.server.c_str(), summary.model.c_str(),
+      static_cast<long long>(summary.jobs), static_cast<long long>(summary.jobs_retried),
+      static_cast<long long>(summary.truncated), seconds, batch->size() / seconds);
   return absl::OkStatus();
 }
 
@@ -127,10 +128,11 @@ absl::Status RunSynthesize(const SynthesizeFlags& f) {
     cut += t.cut_distance >= 0;
     mean_length += static_cast<double>(t.length) / batch->trajectories.size();
   }
-  std::printf("wrote %s: %lld transitions from %zu trajectories (mean length %.2f, %lld cut by "
-              "the OOD detector) in %.1f s (%.0f transitions/s)\n",
-              f.out.c_str(), static_cast<long long>(batch->size()), batch->trajectories.size(),
-              mean_length, static_cast<long long>(cut), seconds, batch->size() / seconds);
+  std::printf(
+      "wrote %s: %lld transitions from %zu trajectories (mean length %.2f, %lld cut by "
+      "the OOD detector) in %.1f s (%.0f transitions/s)\n",
+      f.out.c_str(), static_cast<long long>(batch->size()), batch->trajectories.size(), mean_length,
+      static_cast<long long>(cut), seconds, batch->size() / seconds);
   return absl::OkStatus();
 }
 

@@ -9,14 +9,14 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "client/cli/cli_support.h"
-#include "common/checkpoint/checkpoint.h"
-#include "common/runtime/compute_threads.h"
-#include "common/data/d4rl_hdf5.h"
 #include "common/base/status_macros.h"
+#include "common/checkpoint/checkpoint.h"
+#include "common/data/d4rl_hdf5.h"
 #include "common/diffusion/trainer.h"
-#include "common/ood/ood_detector.h"
-#include "common/synthesis/synthesizer.h"
 #include "common/model/trajectory_windows.h"
+#include "common/ood/ood_detector.h"
+#include "common/runtime/compute_threads.h"
+#include "common/synthesis/synthesizer.h"
 
 namespace rtdiff::cli {
 namespace {
@@ -53,7 +53,8 @@ absl::Status ValidateFlags(const TrainFlags& f) {
   if (f.width < 1) return UsageError("--width", absl::StrCat("must be >= 1, got ", f.width));
   if (f.depth < 0) return UsageError("--depth", absl::StrCat("must be >= 0, got ", f.depth));
   if (f.embed_dim < 0) {
-    return UsageError("--embed-dim", absl::StrCat("must be >= 1 (or 0 = automatic), got ", f.embed_dim));
+    return UsageError("--embed-dim",
+                      absl::StrCat("must be >= 1 (or 0 = automatic), got ", f.embed_dim));
   }
   if (f.steps < 1) return UsageError("--steps", absl::StrCat("must be >= 1, got ", f.steps));
   if (f.batch < 0) return UsageError("--batch", absl::StrCat("must be >= 1, got ", f.batch));
@@ -75,15 +76,16 @@ absl::Status ValidateFlags(const TrainFlags& f) {
   std::error_code ec;
   if (fs::exists(f.out, ec)) {
     if (!f.overwrite) {
-      return UsageError("--out", absl::StrCat("'", f.out,
-                                              "' already exists; pass --overwrite to replace it"));
+      return UsageError(
+          "--out", absl::StrCat("'", f.out, "' already exists; pass --overwrite to replace it"));
     }
     // --overwrite replaces checkpoints only; refuse before training rather than after.
-    const bool is_checkpoint = fs::is_directory(f.out, ec) &&
-                               (fs::exists(fs::path(f.out) / kManifestFile, ec) ||
-                                fs::is_empty(f.out, ec));
+    const bool is_checkpoint =
+        fs::is_directory(f.out, ec) &&
+        (fs::exists(fs::path(f.out) / kManifestFile, ec) || fs::is_empty(f.out, ec));
     if (!is_checkpoint) {
-      return UsageError("--out", absl::StrCat("'", f.out, "' exists and is not a checkpoint "
+      return UsageError("--out", absl::StrCat("'", f.out,
+                                              "' exists and is not a checkpoint "
                                               "directory; --overwrite only replaces checkpoints"));
     }
   }
@@ -103,7 +105,8 @@ int RunTrain(const TrainFlags& f) {
         UsageError("--state-encoding", std::string(state_encoding.status().message())));
   }
   if (*direction != Direction::kTransition && f.horizon < 1) {
-    return ReportAndExitCode(UsageError("--horizon", absl::StrCat("must be >= 1, got ", f.horizon)));
+    return ReportAndExitCode(
+        UsageError("--horizon", absl::StrCat("must be >= 1, got ", f.horizon)));
   }
   absl::StatusOr<Dataset> dataset = ReadD4rlFile(f.data);
   if (!dataset.ok()) return ReportAndExitCode(dataset.status());
@@ -116,16 +119,18 @@ int RunTrain(const TrainFlags& f) {
     return ReportAndExitCode(UsageError("--horizon", std::string(windows.status().message())));
   }
   if (f.batch > windows->size()) {
-    return ReportAndExitCode(UsageError(
-        "--batch", absl::StrCat("batch ", f.batch, " is larger than the ", windows->size(),
-                                " training windows of ", f.data)));
+    return ReportAndExitCode(
+        UsageError("--batch", absl::StrCat("batch ", f.batch, " is larger than the ",
+                                           windows->size(), " training windows of ", f.data)));
   }
   if (windows->size() < 2) {
-    return ReportAndExitCode(absl::FailedPreconditionError(absl::StrCat(
-        f.data, ": only ", windows->size(), " training window; the dataset is too small to train on")));
+    return ReportAndExitCode(absl::FailedPreconditionError(
+        absl::StrCat(f.data, ": only ", windows->size(),
+                     " training window; the dataset is too small to train on")));
   }
   absl::Status threads = ConfigureComputeThreads(f.threads);
-  if (!threads.ok()) return ReportAndExitCode(UsageError("--threads", std::string(threads.message())));
+  if (!threads.ok())
+    return ReportAndExitCode(UsageError("--threads", std::string(threads.message())));
 
   TrainOptions options;
   options.env_name = f.env.empty() ? dataset->env_name : f.env;
@@ -134,9 +139,10 @@ int RunTrain(const TrainFlags& f) {
   options.encoding = {*state_encoding, f.reward_weight};
   options.net.width = f.width;
   options.net.depth = f.depth;
-  options.net.time_dim = f.embed_dim > 0 ? f.embed_dim
-                                         : DefaultTimeDim({*direction, dataset->obs_dim(),
-                                                           dataset->action_dim(), horizon});
+  options.net.time_dim =
+      f.embed_dim > 0
+          ? f.embed_dim
+          : DefaultTimeDim({*direction, dataset->obs_dim(), dataset->action_dim(), horizon});
   options.edm.sampling_steps = f.sampling_steps;
   options.steps = f.steps;
   options.batch = f.batch;
@@ -148,14 +154,15 @@ int RunTrain(const TrainFlags& f) {
     bar.Update(step, absl::StrFormat("loss %.4f", loss));
   };
 
-  std::printf("training %s on %s: %lld windows, %s, horizon %lld, %s states, reward weight %g, "
-              "width %lld, depth %lld, embed %lld, %lld steps; %s\n",
-              DirectionName(*direction).c_str(), f.data.c_str(),
-              static_cast<long long>(windows->size()),
-              options.env_name.empty() ? "env unknown" : options.env_name.c_str(),
-              static_cast<long long>(horizon), f.state_encoding.c_str(), f.reward_weight, static_cast<long long>(f.width),
-              static_cast<long long>(f.depth), static_cast<long long>(options.net.time_dim),
-              static_cast<long long>(f.steps), BlasDescription().c_str());
+  std::printf(
+      "training %s on %s: %lld windows, %s, horizon %lld, %s states, reward weight %g, "
+      "width %lld, depth %lld, embed %lld, %lld steps; %s\n",
+      DirectionName(*direction).c_str(), f.data.c_str(), static_cast<long long>(windows->size()),
+      options.env_name.empty() ? "env unknown" : options.env_name.c_str(),
+      static_cast<long long>(horizon), f.state_encoding.c_str(), f.reward_weight,
+      static_cast<long long>(f.width), static_cast<long long>(f.depth),
+      static_cast<long long>(options.net.time_dim), static_cast<long long>(f.steps),
+      BlasDescription().c_str());
   std::fflush(stdout);
   g_stop_requested.store(false);
   auto previous = std::signal(SIGINT, HandleInterrupt);
@@ -175,13 +182,12 @@ int RunTrain(const TrainFlags& f) {
     OodFitSummary fit;
     absl::StatusOr<std::unique_ptr<OodDetector>> detector = OodDetector::Fit(*dataset, ood, &fit);
     if (!detector.ok()) {
-      return ReportAndExitCode(
-          AsUsageError(absl::InvalidArgumentError(absl::StrCat(
-              "--ood-clusters/--ood-features: ", detector.status().message()))));
+      return ReportAndExitCode(AsUsageError(absl::InvalidArgumentError(
+          absl::StrCat("--ood-clusters/--ood-features: ", detector.status().message()))));
     }
     std::printf("fitted the OOD detector (%s features, %d clusters) on %lld states in %.1f s\n",
-                f.ood_features.c_str(), (*detector)->clusters(),
-                static_cast<long long>(fit.states), fit.total_seconds);
+                f.ood_features.c_str(), (*detector)->clusters(), static_cast<long long>(fit.states),
+                fit.total_seconds);
     extras.push_back({kOodDetectorFile, (*detector)->Serialize()});
   } else {
     std::printf("interrupted: saving the partial model without an OOD detector\n");
@@ -189,12 +195,13 @@ int RunTrain(const TrainFlags& f) {
   absl::Status saved =
       SaveCheckpoint(f.out, *trained->model, s, BuildStatePool(*dataset), f.overwrite, extras);
   if (!saved.ok()) return ReportAndExitCode(saved);
-  std::printf("%s checkpoint %s: %lld/%lld steps in %.1f s (%.1f steps/s), loss %.4f -> %.4f, "
-              "%lld episodes used, %lld shorter than horizon + 1 skipped\n",
-              s.partial ? "saved PARTIAL" : "saved", f.out.c_str(),
-              static_cast<long long>(s.steps_done), static_cast<long long>(s.steps_requested),
-              s.seconds, s.steps_done / std::max(s.seconds, 1e-9), s.first_loss, s.final_loss,
-              static_cast<long long>(s.episodes_used), static_cast<long long>(s.episodes_skipped));
+  std::printf(
+      "%s checkpoint %s: %lld/%lld steps in %.1f s (%.1f steps/s), loss %.4f -> %.4f, "
+      "%lld episodes used, %lld shorter than horizon + 1 skipped\n",
+      s.partial ? "saved PARTIAL" : "saved", f.out.c_str(), static_cast<long long>(s.steps_done),
+      static_cast<long long>(s.steps_requested), s.seconds,
+      s.steps_done / std::max(s.seconds, 1e-9), s.first_loss, s.final_loss,
+      static_cast<long long>(s.episodes_used), static_cast<long long>(s.episodes_skipped));
   return s.partial ? kExitInterrupted : kExitOk;
 }
 
@@ -209,32 +216,36 @@ void RegisterTrainCommand(CLI::App& app, int* exit_code) {
   train->add_option("--direction", f->direction, "reverse | forward | transition")
       ->default_val("reverse");
   train->add_option("--horizon", f->horizon, "Window length L (L + 1 steps)")->default_val(32);
-  train->add_option("--state-encoding", f->state_encoding,
-                    "How window states reach the denoiser: increments (steps from the neighbour "
-                    "toward s0, default) | absolute")
+  train
+      ->add_option("--state-encoding", f->state_encoding,
+                   "How window states reach the denoiser: increments (steps from the neighbour "
+                   "toward s0, default) | absolute")
       ->default_val(f->state_encoding);
-  train->add_option("--reward-weight", f->reward_weight,
-                    "Std of the normalised reward channel, in (0, 1]")
+  train
+      ->add_option("--reward-weight", f->reward_weight,
+                   "Std of the normalised reward channel, in (0, 1]")
       ->default_val(f->reward_weight);
   train->add_option("--width", f->width, "Denoiser width W")->default_val(1024);
   train->add_option("--depth", f->depth, "Residual blocks")->default_val(6);
-  train->add_option("--embed-dim", f->embed_dim,
-                    "Width of the input projection and time embedding (0 = SynthER's 128, or the "
-                    "input width rounded up to 128 when wider)")
+  train
+      ->add_option("--embed-dim", f->embed_dim,
+                   "Width of the input projection and time embedding (0 = SynthER's 128, or the "
+                   "input width rounded up to 128 when wider)")
       ->default_val(0);
   train->add_option("--steps", f->steps, "Optimiser steps")->default_val(100000);
-  train->add_option("--batch", f->batch,
-                    "Batch size (default 256, or 1024 for >= 800k windows)");
+  train->add_option("--batch", f->batch, "Batch size (default 256, or 1024 for >= 800k windows)");
   train->add_option("--lr", f->lr, "Peak learning rate (cosine decay)")->default_val(3e-4);
   train->add_option("--seed", f->seed, "Random seed")->default_val(0);
   train->add_option("--threads", f->threads, "Compute threads (default: cores)")->default_val(0);
-  train->add_option("--sampling-steps", f->sampling_steps,
-                    "Default Heun steps stored in the checkpoint")
+  train
+      ->add_option("--sampling-steps", f->sampling_steps,
+                   "Default Heun steps stored in the checkpoint")
       ->default_val(128);
   train->add_option("--ood-clusters", f->ood_clusters, "k-means clusters of the OOD detector")
       ->default_val(32);
-  train->add_option("--ood-features", f->ood_features,
-                    "OOD feature map: raw (whitened states, default) | contrastive (learned)")
+  train
+      ->add_option("--ood-features", f->ood_features,
+                   "OOD feature map: raw (whitened states, default) | contrastive (learned)")
       ->default_val("raw");
   train->add_flag("--overwrite", f->overwrite, "Replace an existing --out directory");
   train->callback([f, exit_code] { *exit_code = RunTrain(*f); });

@@ -5,8 +5,8 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
-#include "common/rpc/wire_format.h"
 #include "common/base/status_macros.h"
+#include "common/rpc/wire_format.h"
 #include "rtdiff/v1/synthesis.grpc.pb.h"
 
 namespace rtdiff {
@@ -40,7 +40,8 @@ struct SynthesisClient::Impl {
 SynthesisClient::SynthesisClient(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 SynthesisClient::~SynthesisClient() = default;
 
-absl::StatusOr<std::unique_ptr<SynthesisClient>> SynthesisClient::Create(const std::string& target) {
+absl::StatusOr<std::unique_ptr<SynthesisClient>> SynthesisClient::Create(
+    const std::string& target) {
   if (target.empty()) return absl::InvalidArgumentError("server address is empty");
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(16 << 20);
@@ -147,9 +148,9 @@ absl::StatusOr<RemoteSynthesisSummary> SynthesisClient::Synthesize(
   if (!status.ok()) return finish(status);
   if (!have_summary) return finish(absl::DataLossError("the stream ended without a summary"));
   if (received != request.num_transitions || summary.transitions != received) {
-    return finish(absl::DataLossError(absl::StrCat("received ", received, " transitions, asked for ",
-                                                   request.num_transitions, "; summary says ",
-                                                   summary.transitions)));
+    return finish(absl::DataLossError(
+        absl::StrCat("received ", received, " transitions, asked for ", request.num_transitions,
+                     "; summary says ", summary.transitions)));
   }
   return finish(summary);
 }

@@ -16,8 +16,8 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
-#include "common/synthesis/synthesis_options.h"
 #include "common/data/transition_batch.h"
+#include "common/synthesis/synthesis_options.h"
 
 namespace rtdiff {
 
@@ -62,7 +62,8 @@ class SynthesisClient {
   // the stream is checked to hold exactly num_transitions transitions in order.
   [[nodiscard]] absl::StatusOr<RemoteSynthesisSummary> Synthesize(
       const RemoteSynthesisRequest& request,
-      const std::function<absl::Status(const TransitionBatch& run, int64_t stream_offset)>& on_batch,
+      const std::function<absl::Status(const TransitionBatch& run, int64_t stream_offset)>&
+          on_batch,
       std::chrono::milliseconds deadline, const std::atomic<bool>* cancel = nullptr);
 
   // Convenience: the whole stream collected into one batch.

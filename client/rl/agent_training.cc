@@ -10,19 +10,18 @@
 #include <fstream>
 #include <memory>
 #include <mutex>
-#include <thread>
-
 #include <nlohmann/json.hpp>
+#include <thread>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "client/rl/replay_buffer.h"
 #include "client/lib/synthesis_client.h"
+#include "client/rl/replay_buffer.h"
+#include "common/base/status_macros.h"
 #include "common/data/d4rl_hdf5.h"
 #include "common/env/env_registry.h"
 #include "common/env/maze2d_env.h"
 #include "common/env/policy_evaluation.h"
-#include "common/base/status_macros.h"
 
 namespace rtdiff {
 namespace {
@@ -69,23 +68,27 @@ absl::Status ValidateOptions(const AgentTrainingOptions& o) {
     return absl::InvalidArgumentError("--model/--num-transitions: only with --server");
   }
   if (o.stream_start < 0 || (stream && o.stream_start > o.num_transitions)) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "--stream-start: must be in [0, --num-transitions], got ", o.stream_start));
+    return absl::InvalidArgumentError(
+        absl::StrCat("--stream-start: must be in [0, --num-transitions], got ", o.stream_start));
   }
   if (!(o.synthetic_ratio >= 0 && o.synthetic_ratio <= 1)) {
     return absl::InvalidArgumentError(
         absl::StrCat("--synthetic-ratio: must be in [0, 1], got ", o.synthetic_ratio));
   }
-  if (o.steps < 1) return absl::InvalidArgumentError(absl::StrCat("--steps: must be >= 1, got ", o.steps));
+  if (o.steps < 1)
+    return absl::InvalidArgumentError(absl::StrCat("--steps: must be >= 1, got ", o.steps));
   if (o.eval_every < 1) {
-    return absl::InvalidArgumentError(absl::StrCat("--eval-every: must be >= 1, got ", o.eval_every));
+    return absl::InvalidArgumentError(
+        absl::StrCat("--eval-every: must be >= 1, got ", o.eval_every));
   }
   if (o.eval_episodes < 1) {
     return absl::InvalidArgumentError(
         absl::StrCat("--eval-episodes: must be >= 1, got ", o.eval_episodes));
   }
-  if (o.batch < 1) return absl::InvalidArgumentError(absl::StrCat("--batch: must be >= 1, got ", o.batch));
-  if (o.hidden < 1) return absl::InvalidArgumentError(absl::StrCat("--hidden: must be >= 1, got ", o.hidden));
+  if (o.batch < 1)
+    return absl::InvalidArgumentError(absl::StrCat("--batch: must be >= 1, got ", o.batch));
+  if (o.hidden < 1)
+    return absl::InvalidArgumentError(absl::StrCat("--hidden: must be >= 1, got ", o.hidden));
   return absl::OkStatus();
 }
 
@@ -94,7 +97,9 @@ class SyntheticStream {
  public:
   SyntheticStream(std::unique_ptr<SynthesisClient> client, RemoteSynthesisRequest request,
                   TransitionStore* store, std::string server)
-      : client_(std::move(client)), request_(std::move(request)), store_(store),
+      : client_(std::move(client)),
+        request_(std::move(request)),
+        store_(store),
         server_(std::move(server)) {
     thread_ = std::thread([this] { Run(); });
   }
@@ -147,8 +152,8 @@ class SyntheticStream {
   std::atomic<bool> cancel_{false};
   std::mutex mu_;
   std::condition_variable cv_;
-  bool done_ = false;         // guarded by mu_
-  absl::Status status_;       // guarded by mu_
+  bool done_ = false;    // guarded by mu_
+  absl::Status status_;  // guarded by mu_
   std::thread thread_;
 };
 
@@ -162,14 +167,14 @@ absl::StatusOr<std::unique_ptr<SyntheticStream>> OpenStream(const AgentTrainingO
   absl::StatusOr<RemoteModelInfo> info = client->GetModel(o.model, std::chrono::seconds(10));
   if (!info.ok()) {
     return absl::Status(info.status().code(),
-                        absl::StrCat("--server ", o.server, ": GetModel(", o.model, ") failed: ",
-                                     info.status().message()));
+                        absl::StrCat("--server ", o.server, ": GetModel(", o.model,
+                                     ") failed: ", info.status().message()));
   }
   if (info->obs_dim != data.obs_dim() || info->action_dim != data.action_dim()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "--model ", o.model, " at ", o.server, " generates obs_dim ", info->obs_dim,
-        " and action_dim ", info->action_dim, ", but ", o.data, " has obs_dim ", data.obs_dim(),
-        " and action_dim ", data.action_dim()));
+    return absl::InvalidArgumentError(
+        absl::StrCat("--model ", o.model, " at ", o.server, " generates obs_dim ", info->obs_dim,
+                     " and action_dim ", info->action_dim, ", but ", o.data, " has obs_dim ",
+                     data.obs_dim(), " and action_dim ", data.action_dim()));
   }
   if (!info->env_name.empty() && !env_name.empty() && info->env_name != env_name) {
     return absl::InvalidArgumentError(absl::StrCat("--model ", o.model, " was trained on ",
@@ -181,8 +186,7 @@ absl::StatusOr<std::unique_ptr<SyntheticStream>> OpenStream(const AgentTrainingO
   request.num_transitions = o.num_transitions;
   request.seed = o.synthesis_seed;
   store->Reserve(o.num_transitions);
-  return std::make_unique<SyntheticStream>(std::move(client), std::move(request), store,
-                                           o.server);
+  return std::make_unique<SyntheticStream>(std::move(client), std::move(request), store, o.server);
 }
 
 absl::Status LoadSyntheticFile(const AgentTrainingOptions& o, const Dataset& data,
@@ -193,18 +197,18 @@ absl::Status LoadSyntheticFile(const AgentTrainingOptions& o, const Dataset& dat
         o.synthetic, ": key 'next_observations' is missing (synthetic transitions need it)"));
   }
   if (synthetic.obs_dim() != data.obs_dim() || synthetic.action_dim() != data.action_dim()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        o.synthetic, " has obs_dim ", synthetic.obs_dim(), " and action_dim ",
-        synthetic.action_dim(), ", but ", o.data, " has obs_dim ", data.obs_dim(),
-        " and action_dim ", data.action_dim()));
+    return absl::InvalidArgumentError(
+        absl::StrCat(o.synthetic, " has obs_dim ", synthetic.obs_dim(), " and action_dim ",
+                     synthetic.action_dim(), ", but ", o.data, " has obs_dim ", data.obs_dim(),
+                     " and action_dim ", data.action_dim()));
   }
   if (!synthetic.env_name.empty() && !env_name.empty() && synthetic.env_name != env_name) {
-    return absl::InvalidArgumentError(absl::StrCat(o.synthetic, " was made for ",
-                                                   synthetic.env_name, ", the run evaluates on ",
-                                                   env_name));
+    return absl::InvalidArgumentError(absl::StrCat(
+        o.synthetic, " was made for ", synthetic.env_name, ", the run evaluates on ", env_name));
   }
   absl::Status appended = store->Append(DatasetTransitions(synthetic));
-  if (!appended.ok()) return absl::InvalidArgumentError(absl::StrCat(o.synthetic, ": ", appended.message()));
+  if (!appended.ok())
+    return absl::InvalidArgumentError(absl::StrCat(o.synthetic, ": ", appended.message()));
   return absl::OkStatus();
 }
 
@@ -218,7 +222,9 @@ absl::Status WriteFileAtomically(const std::string& path, const std::string& con
   }
   std::error_code ec;
   fs::rename(temp, path, ec);
-  if (ec) return absl::InternalError(absl::StrCat("cannot rename ", temp, " to ", path, ": ", ec.message()));
+  if (ec)
+    return absl::InternalError(
+        absl::StrCat("cannot rename ", temp, " to ", path, ": ", ec.message()));
   return absl::OkStatus();
 }
 
@@ -232,17 +238,19 @@ absl::StatusOr<AgentTrainingReport> TrainAgent(const AgentTrainingOptions& o) {
   AgentTrainingReport report;
   report.env_name = o.env.empty() ? data.env_name : o.env;
   if (report.env_name.empty()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "--env: ", o.data, " records no env_name; name the evaluation env (one of maze2d-umaze, "
-        "maze2d-medium, maze2d-large, …)"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("--env: ", o.data,
+                     " records no env_name; name the evaluation env (one of maze2d-umaze, "
+                     "maze2d-medium, maze2d-large, …)"));
   }
   absl::StatusOr<EnvSpec> spec = FindEnvSpec(report.env_name);
-  if (!spec.ok()) return absl::InvalidArgumentError(absl::StrCat("--env: ", spec.status().message()));
+  if (!spec.ok())
+    return absl::InvalidArgumentError(absl::StrCat("--env: ", spec.status().message()));
   RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<Maze2dEnv> env, Maze2dEnv::Create(*spec));
   if (data.obs_dim() != 4 || data.action_dim() != 2) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        o.data, " has obs_dim ", data.obs_dim(), " and action_dim ", data.action_dim(), "; ",
-        report.env_name, " has 4 and 2"));
+    return absl::InvalidArgumentError(absl::StrCat(o.data, " has obs_dim ", data.obs_dim(),
+                                                   " and action_dim ", data.action_dim(), "; ",
+                                                   report.env_name, " has 4 and 2"));
   }
 
   std::error_code ec;
@@ -256,7 +264,8 @@ absl::StatusOr<AgentTrainingReport> TrainAgent(const AgentTrainingOptions& o) {
   std::ofstream curve(curve_path, std::ios::trunc);
   curve << "updates,wall_seconds,normalized_score,normalized_stderr,mean_return,"
            "synthetic_transitions\n";
-  if (!curve.good()) return absl::FailedPreconditionError(absl::StrCat("cannot write ", curve_path));
+  if (!curve.good())
+    return absl::FailedPreconditionError(absl::StrCat("cannot write ", curve_path));
 
   const StateStats stats = StateStats::Fit(data.observations);
   TransitionStore real(data.obs_dim(), data.action_dim(), stats);
@@ -264,10 +273,9 @@ absl::StatusOr<AgentTrainingReport> TrainAgent(const AgentTrainingOptions& o) {
   report.real_transitions = real.size();
   TransitionStore synthetic(data.obs_dim(), data.action_dim(), stats);
   const bool has_synthetic = !o.synthetic.empty() || !o.server.empty();
-  RTDIFF_ASSIGN_OR_RETURN(
-      const MixedReplay replay,
-      MixedReplay::Create(&real, has_synthetic ? &synthetic : nullptr,
-                          has_synthetic ? o.synthetic_ratio : 0.0, o.batch));
+  RTDIFF_ASSIGN_OR_RETURN(const MixedReplay replay,
+                          MixedReplay::Create(&real, has_synthetic ? &synthetic : nullptr,
+                                              has_synthetic ? o.synthetic_ratio : 0.0, o.batch));
   report.synthetic_per_batch = replay.synthetic_per_batch();
 
   std::unique_ptr<SyntheticStream> stream;
@@ -276,10 +284,9 @@ absl::StatusOr<AgentTrainingReport> TrainAgent(const AgentTrainingOptions& o) {
   } else if (!o.server.empty()) {
     RTDIFF_ASSIGN_OR_RETURN(stream, OpenStream(o, data, report.env_name, &synthetic));
     const int64_t start_at =
-        o.stream_start > 0
-            ? o.stream_start
-            : std::min(o.num_transitions,
-                       std::max(o.num_transitions / 10, replay.synthetic_per_batch()));
+        o.stream_start > 0 ? o.stream_start
+                           : std::min(o.num_transitions, std::max(o.num_transitions / 10,
+                                                                  replay.synthetic_per_batch()));
     const Clock::time_point wait_start = Clock::now();
     RTDIFF_RETURN_IF_ERROR(stream->WaitFor(start_at, o.stop));
     report.stream_wait_seconds = Seconds(wait_start);
@@ -372,8 +379,8 @@ std::string ReportJson(const AgentTrainingOptions& o, const AgentTrainingReport&
   std::string synthetic_source = "none";
   if (!o.synthetic.empty()) synthetic_source = o.synthetic;
   if (!o.server.empty()) {
-    synthetic_source = absl::StrCat("stream ", o.server, " model ", o.model, " seed ",
-                                    o.synthesis_seed);
+    synthetic_source =
+        absl::StrCat("stream ", o.server, " model ", o.model, " seed ", o.synthesis_seed);
   }
   nlohmann::json j = {{"algo", AgentAlgoName(o.algo)},
                       {"env", r.env_name},

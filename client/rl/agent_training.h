@@ -5,10 +5,10 @@
 //   - a file (`synthetic`): any D4RL-layout HDF5 file with next_observations, e.g. what
 //     `rtdiff synthesize` writes; its dims must equal the data's;
 //   - a live stream (`server` + `model`): a Synthesize request for `num_transitions` transitions
-//     with `synthesis_seed` to the coordinator, appended to the store as batches arrive. The model's
-//     dims must equal the data's (checked with GetModel before anything starts). Updates start
-//     once the store holds `stream_start` transitions (default min(M, max(M/10, the synthetic rows
-//     of one batch))), and then sample from whatever has arrived. A stream that fails ends the
+//     with `synthesis_seed` to the coordinator, appended to the store as batches arrive. The
+//     model's dims must equal the data's (checked with GetModel before anything starts). Updates
+//     start once the store holds `stream_start` transitions (default min(M, max(M/10, the synthetic
+//     rows of one batch))), and then sample from whatever has arrived. A stream that fails ends the
 //     run with its error; training that finishes first cancels the rest of the stream.
 // Every batch draws exactly round(batch · synthetic_ratio) rows from the synthetic store (0 with
 // no synthetic source). Every `eval_every` updates, and after the last one, the deterministic
@@ -48,22 +48,22 @@ struct TrainingProgress {
 
 struct AgentTrainingOptions {
   AgentAlgo algo = AgentAlgo::kTd3Bc;
-  std::string data;                 // D4RL HDF5 file (required)
-  std::string env;                  // evaluation env; "" = the data file's env_name
-  std::string synthetic;            // synthetic HDF5 file, or:
-  std::string server;               // coordinator HOST:PORT …
-  std::string model;                // … model name[@version] …
-  int64_t num_transitions = 0;      // … transitions to request (M) …
-  uint64_t synthesis_seed = 0;      // … and the request seed
-  int64_t stream_start = 0;         // 0 = the default above
-  double synthetic_ratio = 0.5;     // share of each batch; ignored without a synthetic source
+  std::string data;              // D4RL HDF5 file (required)
+  std::string env;               // evaluation env; "" = the data file's env_name
+  std::string synthetic;         // synthetic HDF5 file, or:
+  std::string server;            // coordinator HOST:PORT …
+  std::string model;             // … model name[@version] …
+  int64_t num_transitions = 0;   // … transitions to request (M) …
+  uint64_t synthesis_seed = 0;   // … and the request seed
+  int64_t stream_start = 0;      // 0 = the default above
+  double synthetic_ratio = 0.5;  // share of each batch; ignored without a synthetic source
   int64_t steps = 100000;
   int64_t eval_every = 5000;
   int eval_episodes = 10;
   uint64_t seed = 0;
   int64_t batch = 256;
   int64_t hidden = 256;
-  std::string out_dir;              // required
+  std::string out_dir;  // required
   // Called on the training thread about every 50 updates and after each evaluation.
   std::function<void(const TrainingProgress&)> on_progress;
   // When it becomes true the run stops after the current update, evaluates, and reports
@@ -88,12 +88,12 @@ struct AgentTrainingReport {
   int64_t synthetic_per_batch = 0;
   int64_t updates = 0;
   std::vector<EvaluationPoint> curve;
-  double final_score = 0;             // the last evaluation
+  double final_score = 0;  // the last evaluation
   double best_score = 0;
-  double updates_per_s = 0;           // updates / seconds spent updating (no eval, no waiting)
+  double updates_per_s = 0;  // updates / seconds spent updating (no eval, no waiting)
   double wall_seconds = 0;
   double eval_seconds = 0;
-  double stream_wait_seconds = 0;     // before the first update, waiting for stream_start
+  double stream_wait_seconds = 0;  // before the first update, waiting for stream_start
   bool interrupted = false;
 };
 

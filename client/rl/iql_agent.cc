@@ -67,8 +67,7 @@ class IqlAgent final : public OfflineAgent {
     const torch::Tensor weights =
         AdvantageWeights(advantage.detach(), options_.beta, options_.max_weight).squeeze(1);
     const torch::Tensor mean = torch::tanh(actor_.Forward(s));
-    const torch::Tensor log_prob =
-        GaussianLogProb(a, mean, log_std_.clamp(kLogStdMin, kLogStdMax));
+    const torch::Tensor log_prob = GaussianLogProb(a, mean, log_std_.clamp(kLogStdMin, kLogStdMax));
     const torch::Tensor actor_loss = -(weights * log_prob).mean();
     actor_opt_.zero_grad();
     actor_loss.backward();

@@ -21,12 +21,15 @@ absl::Status ValidateAgentOptions(const AgentOptions& o) {
   if (o.obs_dim < 1) return bad("obs_dim", absl::StrCat("must be >= 1, got ", o.obs_dim));
   if (o.action_dim < 1) return bad("action_dim", absl::StrCat("must be >= 1, got ", o.action_dim));
   if (o.hidden < 1) return bad("hidden", absl::StrCat("must be >= 1, got ", o.hidden));
-  if (!(o.max_action > 0)) return bad("max_action", absl::StrCat("must be > 0, got ", o.max_action));
-  if (!(o.gamma >= 0 && o.gamma <= 1)) return bad("gamma", absl::StrCat("must be in [0, 1], got ", o.gamma));
+  if (!(o.max_action > 0))
+    return bad("max_action", absl::StrCat("must be > 0, got ", o.max_action));
+  if (!(o.gamma >= 0 && o.gamma <= 1))
+    return bad("gamma", absl::StrCat("must be in [0, 1], got ", o.gamma));
   if (!(o.tau > 0 && o.tau <= 1)) return bad("tau", absl::StrCat("must be in (0, 1], got ", o.tau));
   if (!(o.actor_lr > 0)) return bad("actor_lr", absl::StrCat("must be > 0, got ", o.actor_lr));
   if (!(o.critic_lr > 0)) return bad("critic_lr", absl::StrCat("must be > 0, got ", o.critic_lr));
-  if (o.policy_freq < 1) return bad("policy_freq", absl::StrCat("must be >= 1, got ", o.policy_freq));
+  if (o.policy_freq < 1)
+    return bad("policy_freq", absl::StrCat("must be >= 1, got ", o.policy_freq));
   if (!(o.expectile > 0 && o.expectile < 1)) {
     return bad("expectile", absl::StrCat("must be in (0, 1), got ", o.expectile));
   }

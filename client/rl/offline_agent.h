@@ -35,12 +35,12 @@ struct AgentOptions {
   AgentAlgo algo = AgentAlgo::kTd3Bc;
   int64_t obs_dim = 0;
   int64_t action_dim = 0;
-  int64_t hidden = 256;       // both hidden layers of every network
+  int64_t hidden = 256;  // both hidden layers of every network
   double max_action = 1.0;
   double gamma = 0.99;
-  double tau = 0.005;         // target-network Polyak rate
+  double tau = 0.005;  // target-network Polyak rate
   double actor_lr = 3e-4;
-  double critic_lr = 3e-4;    // Q (and IQL's V)
+  double critic_lr = 3e-4;  // Q (and IQL's V)
   // TD3+BC
   double alpha = 2.5;
   double policy_noise = 0.2;  // × max_action
@@ -61,7 +61,7 @@ struct AgentOptions {
 // One batch, row-major, `size` rows.
 struct TransitionSample {
   int64_t size = 0;
-  FloatMatrix observations;       // normalised
+  FloatMatrix observations;  // normalised
   FloatMatrix actions;
   std::vector<float> rewards;
   FloatMatrix next_observations;  // normalised
@@ -74,8 +74,8 @@ struct TransitionSample {
 struct UpdateStats {
   double critic_loss = 0;
   double actor_loss = 0;
-  double value_loss = 0;   // IQL only
-  double mean_q = 0;       // mean Q(s, a) over the batch
+  double value_loss = 0;  // IQL only
+  double mean_q = 0;      // mean Q(s, a) over the batch
   bool actor_updated = false;
 };
 

@@ -84,15 +84,15 @@ absl::Status TransitionStore::Append(const TransitionBatch& t) {
   if (absl::Status s = check("actions", t.actions.rows, t.actions.cols, action_dim_); !s.ok()) {
     return s;
   }
-  if (absl::Status s = check("next_observations", t.next_observations.rows,
-                             t.next_observations.cols, obs_dim_);
+  if (absl::Status s =
+          check("next_observations", t.next_observations.rows, t.next_observations.cols, obs_dim_);
       !s.ok()) {
     return s;
   }
-  if (static_cast<int64_t>(t.rewards.size()) != n || static_cast<int64_t>(t.terminals.size()) != n) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("rewards/terminals: ", t.rewards.size(), "/", t.terminals.size(),
-                     " values, expected ", n));
+  if (static_cast<int64_t>(t.rewards.size()) != n ||
+      static_cast<int64_t>(t.terminals.size()) != n) {
+    return absl::InvalidArgumentError(absl::StrCat("rewards/terminals: ", t.rewards.size(), "/",
+                                                   t.terminals.size(), " values, expected ", n));
   }
   std::vector<float> packed(static_cast<size_t>(n * width_));
   for (int64_t i = 0; i < n; ++i) {
@@ -136,7 +136,8 @@ absl::StatusOr<MixedReplay> MixedReplay::Create(const TransitionStore* real,
     return absl::InvalidArgumentError(
         absl::StrCat("synthetic_ratio: must be in [0, 1], got ", synthetic_ratio));
   }
-  if (batch < 1) return absl::InvalidArgumentError(absl::StrCat("batch: must be >= 1, got ", batch));
+  if (batch < 1)
+    return absl::InvalidArgumentError(absl::StrCat("batch: must be >= 1, got ", batch));
   const int64_t synthetic_rows = std::llround(static_cast<double>(batch) * synthetic_ratio);
   if (synthetic_rows > 0 && synthetic == nullptr) {
     return absl::InvalidArgumentError("synthetic_ratio > 0 needs a synthetic store");
@@ -146,10 +147,10 @@ absl::StatusOr<MixedReplay> MixedReplay::Create(const TransitionStore* real,
   }
   if (real != nullptr && synthetic != nullptr &&
       (real->obs_dim() != synthetic->obs_dim() || real->action_dim() != synthetic->action_dim())) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "synthetic transitions have obs_dim ", synthetic->obs_dim(), " and action_dim ",
-        synthetic->action_dim(), ", the real data has ", real->obs_dim(), " and ",
-        real->action_dim()));
+    return absl::InvalidArgumentError(absl::StrCat("synthetic transitions have obs_dim ",
+                                                   synthetic->obs_dim(), " and action_dim ",
+                                                   synthetic->action_dim(), ", the real data has ",
+                                                   real->obs_dim(), " and ", real->action_dim()));
   }
   return MixedReplay(real, synthetic, batch, synthetic_rows);
 }

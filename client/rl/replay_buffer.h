@@ -23,8 +23,8 @@
 
 #include "absl/status/statusor.h"
 #include "client/rl/offline_agent.h"
-#include "common/data/dataset.h"
 #include "common/base/rng.h"
+#include "common/data/dataset.h"
 #include "common/data/transition_batch.h"
 
 namespace rtdiff {
@@ -83,7 +83,10 @@ class MixedReplay {
  private:
   MixedReplay(const TransitionStore* real, const TransitionStore* synthetic, int64_t batch,
               int64_t synthetic_per_batch)
-      : real_(real), synthetic_(synthetic), batch_(batch), synthetic_per_batch_(synthetic_per_batch) {}
+      : real_(real),
+        synthetic_(synthetic),
+        batch_(batch),
+        synthetic_per_batch_(synthetic_per_batch) {}
   const TransitionStore* real_;
   const TransitionStore* synthetic_;
   int64_t batch_, synthetic_per_batch_;

@@ -3,20 +3,21 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
+#include "common/base/status_macros.h"
 #include "common/env/env_reward.h"
 #include "common/env/maze2d_env.h"
-#include "common/base/status_macros.h"
 
 namespace rtdiff {
 
 absl::Status CorrectWithSimulator(const EnvSpec& env, TransitionBatch* batch) {
   if (batch->observations.cols != 4 || batch->actions.cols != 2) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "the synthetic transitions have obs_dim ", batch->observations.cols, " and action_dim ",
-        batch->actions.cols, "; ", env.name, " has 4 and 2"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("the synthetic transitions have obs_dim ", batch->observations.cols,
+                     " and action_dim ", batch->actions.cols, "; ", env.name, " has 4 and 2"));
   }
   for (float v : batch->observations.data) {
-    if (!std::isfinite(v)) return absl::InvalidArgumentError("observations hold a non-finite value");
+    if (!std::isfinite(v))
+      return absl::InvalidArgumentError("observations hold a non-finite value");
   }
   RTDIFF_ASSIGN_OR_RETURN(const EnvReward reward, EnvReward::ForEnv(env.name));
   absl::StatusOr<std::unique_ptr<Maze2dEnv>> sim = Maze2dEnv::Create(env);

@@ -12,8 +12,8 @@
 #define RTDIFF_COMMON_ANALYSIS_SIMULATOR_CORRECTION_H_
 
 #include "absl/status/status.h"
-#include "common/env/env_registry.h"
 #include "common/data/transition_batch.h"
+#include "common/env/env_registry.h"
 
 namespace rtdiff {
 

@@ -10,10 +10,10 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
-#include "common/env/maze2d_env.h"
 #include "common/base/rng.h"
 #include "common/base/statistics.h"
 #include "common/base/status_macros.h"
+#include "common/env/maze2d_env.h"
 
 namespace rtdiff {
 namespace {
@@ -162,7 +162,8 @@ ModelErrorStats ModelError(const TransitionSet& set, Maze2dEnv& env,
     const float* s = set.Obs(i);
     const float* a = set.Action(i);
     const float* next = set.Next(i);
-    step_sum += std::hypot(static_cast<double>(next[0]) - s[0], static_cast<double>(next[1]) - s[1]);
+    step_sum +=
+        std::hypot(static_cast<double>(next[0]) - s[0], static_cast<double>(next[1]) - s[1]);
     penetrating += env.layout().DistanceToWall(s[0], s[1]) < kPenetratingDistance ||
                    env.layout().DistanceToWall(next[0], next[1]) < kPenetratingDistance;
     env.SetState({s[0], s[1], s[2], s[3]});
@@ -282,12 +283,12 @@ absl::Status CheckInputs(const Dataset& real, const TransitionBatch& synthetic,
                                                    synthetic.actions.cols, ", the dataset ", da));
   }
   if (detector != nullptr && detector->obs_dim() != ds) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "obs_dim: the OOD detector scores ", detector->obs_dim(), ", the dataset has ", ds));
+    return absl::InvalidArgumentError(absl::StrCat("obs_dim: the OOD detector scores ",
+                                                   detector->obs_dim(), ", the dataset has ", ds));
   }
   if (env != nullptr && (ds != 4 || da != 2)) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        env->name, " has obs_dim 4 and action_dim 2, the data has ", ds, " and ", da));
+    return absl::InvalidArgumentError(
+        absl::StrCat(env->name, " has obs_dim 4 and action_dim 2, the data has ", ds, " and ", da));
   }
   return absl::OkStatus();
 }
@@ -300,13 +301,15 @@ absl::Status ValidateAnalysisOptions(const AnalysisOptions& o) {
         absl::StrCat("max_real_transitions must be >= 1, got ", o.max_real_transitions));
   }
   if (o.max_model_error_transitions < 0) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "max_model_error_transitions must be >= 0, got ", o.max_model_error_transitions));
+    return absl::InvalidArgumentError(absl::StrCat("max_model_error_transitions must be >= 0, got ",
+                                                   o.max_model_error_transitions));
   }
   if (!(o.in_threshold > 0)) {
-    return absl::InvalidArgumentError(absl::StrCat("in_threshold must be > 0, got ", o.in_threshold));
+    return absl::InvalidArgumentError(
+        absl::StrCat("in_threshold must be > 0, got ", o.in_threshold));
   }
-  if (!(o.dis_m > 0)) return absl::InvalidArgumentError(absl::StrCat("dis_m must be > 0, got ", o.dis_m));
+  if (!(o.dis_m > 0))
+    return absl::InvalidArgumentError(absl::StrCat("dis_m must be > 0, got ", o.dis_m));
   return absl::OkStatus();
 }
 
@@ -335,8 +338,12 @@ absl::StatusOr<AnalysisReport> AnalyzeSynthesis(const Dataset& real,
   }
   const TransitionSet real_set =
       Subsample(all_real, options.max_real_transitions, MixSeed(options.seed, 1));
-  TransitionSet syn_set{&synthetic.observations, &synthetic.actions, &synthetic.rewards,
-                        &synthetic.next_observations, 0, {}};
+  TransitionSet syn_set{&synthetic.observations,
+                        &synthetic.actions,
+                        &synthetic.rewards,
+                        &synthetic.next_observations,
+                        0,
+                        {}};
   syn_set.rows.resize(static_cast<size_t>(synthetic.size()));
   std::iota(syn_set.rows.begin(), syn_set.rows.end(), int64_t{0});
 
@@ -357,8 +364,8 @@ absl::StatusOr<AnalysisReport> AnalyzeSynthesis(const Dataset& real,
   for (int64_t i = 0; i < dims; ++i) {
     for (int64_t j = i + 1; j < dims; ++j) {
       if (IsConstant(real_moments, i) || IsConstant(real_moments, j)) continue;
-      similarity += 1.0 - std::abs(Correlation(syn_moments, i, j) -
-                                   Correlation(real_moments, i, j)) / 2.0;
+      similarity +=
+          1.0 - std::abs(Correlation(syn_moments, i, j) - Correlation(real_moments, i, j)) / 2.0;
       ++report.corr_pairs;
     }
   }
@@ -398,9 +405,9 @@ absl::StatusOr<AnalysisReport> AnalyzeSynthesis(const Dataset& real,
     report.length_histogram.assign(
         static_cast<size_t>(*std::max_element(lengths.begin(), lengths.end()) + 1), 0);
     for (int64_t l : lengths) ++report.length_histogram[l];
-    report.mean_length = static_cast<double>(std::accumulate(lengths.begin(), lengths.end(),
-                                                             int64_t{0})) /
-                         static_cast<double>(lengths.size());
+    report.mean_length =
+        static_cast<double>(std::accumulate(lengths.begin(), lengths.end(), int64_t{0})) /
+        static_cast<double>(lengths.size());
   }
   return report;
 }

@@ -5,8 +5,8 @@
 // next_obs[0..ds)) of 2·ds + da + 1 dimensions:
 //
 //   ks_per_dim[k]     two-sample Kolmogorov–Smirnov statistic sup_x |F_syn(x) − F_real(x)| of
-//                     dimension k (0 = same marginal, 1 = disjoint); ks_mean is their mean. (SynthER
-//                     reports 1 − ks_mean as its "marginal" score.)
+//                     dimension k (0 = same marginal, 1 = disjoint); ks_mean is their mean.
+//                     (SynthER reports 1 − ks_mean as its "marginal" score.)
 //   corr_similarity   SDMetrics' CorrelationSimilarity, as SynthER reports it: for every pair of
 //                     dimensions i < j, 1 − |ρ_syn(i,j) − ρ_real(i,j)| / 2 with ρ the Pearson
 //                     correlation, averaged over the pairs. 1 = identical correlation matrices,
@@ -20,10 +20,11 @@
 //                     dataset's scale before squaring and averages over dimensions:
 //                       e_norm = (1/ds) Σ_k ((T(s,a)_k − s'_k) / (σ_k + 1e-5))²
 //                     with σ_k the population std of observation column k over the whole dataset
-//                     (the z-score of design §1.1), so e_norm is the squared one-step error in units
-//                     of the data's spread, comparable across dimensions and environments. The same
-//                     statistics for the dataset's own transitions are the baseline (≈ 0 for
-//                     rtdiff-generated Maze2D data, whose consecutive rows are true MuJoCo steps).
+//                     (the z-score of design §1.1), so e_norm is the squared one-step error in
+//                     units of the data's spread, comparable across dimensions and environments.
+//                     The same statistics for the dataset's own transitions are the baseline (≈ 0
+//                     for rtdiff-generated Maze2D data, whose consecutive rows are true MuJoCo
+//                     steps).
 //   step length       mean over transitions of ‖s'_xy − s_xy‖, the distance the ball moves in one
 //                     step (Maze2D's position dims 0 and 1), beside the same for the dataset's own
 //                     transitions: a model whose steps are too long has not learnt the dynamics
@@ -34,9 +35,9 @@
 //                     transitions carry most of the mean model error.
 //   transition types  with the OOD detector's d(s) (design §1.5) and "in" = d ≤ in_threshold
 //                     (1.0): the fractions of transitions In2In / In2Out / Out2In / Out2Out, obs
-//                     being "from" and next_obs "to". states_beyond_dis_m is the share of trajectory
-//                     states (every transition's obs plus the next_obs of each trajectory's last
-//                     transition) with d > dis_m (1.5).
+//                     being "from" and next_obs "to". states_beyond_dis_m is the share of
+//                     trajectory states (every transition's obs plus the next_obs of each
+//                     trajectory's last transition) with d > dis_m (1.5).
 //   diversity         how far apart the trajectories of one initial state are (the effect noise
 //                     control is for, design §1.6): trajectories sharing (job, state_index) are
 //                     the n noises of one s0; for two of them with m = the shorter kept length
@@ -65,9 +66,9 @@
 
 #include "absl/status/statusor.h"
 #include "common/data/dataset.h"
+#include "common/data/transition_batch.h"
 #include "common/env/env_registry.h"
 #include "common/ood/ood_detector.h"
-#include "common/data/transition_batch.h"
 
 namespace rtdiff {
 
@@ -107,8 +108,8 @@ struct TransitionTypeStats {
   double in2out = 0;
   double out2in = 0;
   double out2out = 0;
-  int64_t states = 0;               // trajectory states scored
-  double states_beyond_dis_m = 0;   // fraction of them with d > dis_m
+  int64_t states = 0;              // trajectory states scored
+  double states_beyond_dis_m = 0;  // fraction of them with d > dis_m
 };
 
 // Mean pairwise distance between the trajectories of one initial state (see the top of this file).
@@ -147,10 +148,10 @@ struct AnalysisReport {
 // null (transition types are skipped), and so may `env` (the model error is skipped; pass null
 // when the environment is unknown). Nothing is retained.
 // INVALID_ARGUMENT, naming the part, when an option is out of range, the synthetic set is empty,
-// its arrays disagree in length or a TrajectoryRecord points outside it, `real` fails ValidateDataset or has no transition (every episode a
-// single row), the dims of `real` and `synthetic` disagree, the detector's obs_dim is not the
-// data's, or `env`'s observation/action sizes (4 / 2 for Maze2D) are not the data's. INTERNAL when
-// the simulator cannot be built.
+// its arrays disagree in length or a TrajectoryRecord points outside it, `real` fails
+// ValidateDataset or has no transition (every episode a single row), the dims of `real` and
+// `synthetic` disagree, the detector's obs_dim is not the data's, or `env`'s observation/action
+// sizes (4 / 2 for Maze2D) are not the data's. INTERNAL when the simulator cannot be built.
 [[nodiscard]] absl::StatusOr<AnalysisReport> AnalyzeSynthesis(const Dataset& real,
                                                               const TransitionBatch& synthetic,
                                                               const OodDetector* detector,

@@ -24,8 +24,7 @@ absl::StatusOr<json> ParseJson(const std::string& text, const std::string& sourc
   try {
     return json::parse(text);
   } catch (const json::exception& e) {
-    return absl::FailedPreconditionError(
-        absl::StrCat(source, ": not valid JSON: ", e.what()));
+    return absl::FailedPreconditionError(absl::StrCat(source, ": not valid JSON: ", e.what()));
   }
 }
 
@@ -140,8 +139,8 @@ absl::Status DocFields::ExpectFormat(const std::string& tag, int64_t version) co
   absl::StatusOr<int64_t> got = Int("version");
   if (!got.ok()) return got.status();
   if (*got != version) {
-    return FieldError("version", absl::StrCat("is ", *got, ", not supported (this build reads ",
-                                              version, ")"));
+    return FieldError(
+        "version", absl::StrCat("is ", *got, ", not supported (this build reads ", version, ")"));
   }
   return absl::OkStatus();
 }

@@ -9,9 +9,9 @@ namespace rtdiff {
 absl::StatusOr<HostPort> ParseHostPort(const std::string& address, const std::string& field,
                                        int min_port) {
   const auto bad = [&] {
-    return absl::InvalidArgumentError(absl::StrCat(field, " must be HOST:PORT with a port in ",
-                                                   min_port, "..65535 (e.g. 127.0.0.1:50051), got '",
-                                                   address, "'"));
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, " must be HOST:PORT with a port in ", min_port,
+                     "..65535 (e.g. 127.0.0.1:50051), got '", address, "'"));
   };
   const size_t colon = address.rfind(':');
   if (colon == std::string::npos || colon == 0 || colon + 1 == address.size()) return bad();

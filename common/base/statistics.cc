@@ -40,7 +40,8 @@ double KsPValue(double d, double n) {
   if (lambda < 1e-3) return 1.0;
   double sum = 0.0;
   for (int k = 1; k <= 100; ++k) {
-    const double term = 2.0 * ((k % 2 == 1) ? 1.0 : -1.0) * std::exp(-2.0 * k * k * lambda * lambda);
+    const double term =
+        2.0 * ((k % 2 == 1) ? 1.0 : -1.0) * std::exp(-2.0 * k * k * lambda * lambda);
     sum += term;
     if (std::abs(term) < 1e-12) break;
   }

@@ -13,10 +13,10 @@
 #define RTDIFF_STATUS_CONCAT_INNER_(a, b) a##b
 #define RTDIFF_STATUS_CONCAT_(a, b) RTDIFF_STATUS_CONCAT_INNER_(a, b)
 
-#define RTDIFF_RETURN_IF_ERROR(expr)                     \
-  do {                                                   \
-    ::absl::Status rtdiff_status_ = (expr);              \
-    if (!rtdiff_status_.ok()) return rtdiff_status_;     \
+#define RTDIFF_RETURN_IF_ERROR(expr)                 \
+  do {                                               \
+    ::absl::Status rtdiff_status_ = (expr);          \
+    if (!rtdiff_status_.ok()) return rtdiff_status_; \
   } while (0)
 
 #define RTDIFF_ASSIGN_OR_RETURN_IMPL_(tmp, lhs, expr) \

@@ -42,13 +42,15 @@ absl::Status CheckReplaceable(const fs::path& target) {
   std::error_code ec;
   if (!fs::is_directory(target, ec)) {
     return absl::FailedPreconditionError(absl::StrCat(
-        target.string(), ": exists and is not a directory; option `overwrite` replaces checkpoints only"));
+        target.string(),
+        ": exists and is not a directory; option `overwrite` replaces checkpoints only"));
   }
   const bool empty = fs::is_empty(target, ec);
   if (!empty && !fs::exists(target / kManifestFile, ec)) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        target.string(), ": exists and holds no ", kManifestFile,
-        "; refusing to replace a directory that is not a checkpoint, even with option `overwrite`"));
+    return absl::FailedPreconditionError(
+        absl::StrCat(target.string(), ": exists and holds no ", kManifestFile,
+                     "; refusing to replace a directory that is not a checkpoint, even with option "
+                     "`overwrite`"));
   }
   return absl::OkStatus();
 }
@@ -97,8 +99,8 @@ absl::Status WriteContents(const fs::path& temp, const DiffusionModel& model,
     if (ec) return IoError(path, "cannot read its size", ec.value());
   }
   RTDIFF_RETURN_IF_ERROR(WriteFileDurably(
-      PathIn(temp, kManifestFile), ManifestText(model.spec(), model.normalizer().stats(), summary,
-                                                pool.states.rows, files)));
+      PathIn(temp, kManifestFile),
+      ManifestText(model.spec(), model.normalizer().stats(), summary, pool.states.rows, files)));
   return SyncPath(temp.string(), /*directory=*/true);
 }
 
@@ -117,8 +119,8 @@ absl::Status Install(const fs::path& temp, const fs::path& target, bool replace)
     const int err = ec.value();
     if (replace) fs::rename(old, target, ec);  // put the old checkpoint back
     if (err == EEXIST || err == ENOTEMPTY) {
-      return absl::AlreadyExistsError(
-          absl::StrCat(target.string(), ": appeared while saving; set option `overwrite` to replace it"));
+      return absl::AlreadyExistsError(absl::StrCat(
+          target.string(), ": appeared while saving; set option `overwrite` to replace it"));
     }
     return IoError(target.string(), "cannot rename the new checkpoint into place", err);
   }
@@ -139,9 +141,9 @@ absl::Status SaveCheckpoint(const std::string& dir, const DiffusionModel& model,
     const bool plain = !extra.name.empty() && extra.name.find('/') == std::string::npos &&
                        extra.name != "." && extra.name != ".." && extra.name[0] != '.';
     if (!plain || std::find(seen.begin(), seen.end(), extra.name) != seen.end()) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          dir, ": extra checkpoint file '", extra.name,
-          "' must be a plain, unique file name other than the standard files"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(dir, ": extra checkpoint file '", extra.name,
+                       "' must be a plain, unique file name other than the standard files"));
     }
     seen.push_back(extra.name);
   }
@@ -210,7 +212,8 @@ absl::StatusOr<Checkpoint> LoadCheckpoint(const std::string& dir) {
   RTDIFF_ASSIGN_OR_RETURN(
       out.pool, DecodeStatePool(PathIn(dir, kStatePoolFile), pool_bytes, manifest.pool_rows,
                                 manifest.spec.layout.obs_dim));
-  RTDIFF_ASSIGN_OR_RETURN(const std::string log_text, ReadVerifiedFile(dir, kLossLogFile, manifest));
+  RTDIFF_ASSIGN_OR_RETURN(const std::string log_text,
+                          ReadVerifiedFile(dir, kLossLogFile, manifest));
   out.summary = manifest.summary;
   RTDIFF_ASSIGN_OR_RETURN(out.summary.loss_log, DecodeLossLog(PathIn(dir, kLossLogFile), log_text));
   for (const auto& [name, entry] : manifest.files) {

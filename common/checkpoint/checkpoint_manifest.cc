@@ -10,11 +10,11 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
-#include "common/base/durable_file.h"
-#include "common/model/normalizer.h"
-#include "common/base/sha256.h"
 #include "common/base/doc_fields.h"
+#include "common/base/durable_file.h"
+#include "common/base/sha256.h"
 #include "common/base/status_macros.h"
+#include "common/model/normalizer.h"
 
 namespace rtdiff {
 namespace {
@@ -210,8 +210,9 @@ absl::StatusOr<Manifest> ParseManifest(const std::string& path, const std::strin
   spec.encoding = kLegacyWindowEncoding;  // schema 1 did not record it
   if (version == 1 && m.Get("encoding").ok()) {
     // Reading such a manifest as schema 1 would decode increments as absolute states.
-    return m.Error("field 'encoding' is not part of schema_version 1 (a newer checkpoint whose "
-                   "schema_version was edited?)");
+    return m.Error(
+        "field 'encoding' is not part of schema_version 1 (a newer checkpoint whose "
+        "schema_version was edited?)");
   }
   if (version >= 2) {
     RTDIFF_ASSIGN_OR_RETURN(const std::string states, m.String("encoding.states"));

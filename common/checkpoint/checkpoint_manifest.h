@@ -58,7 +58,7 @@ struct CheckpointManifest {
   TrainSummary summary;  // without loss_log (that is loss_log.csv)
   int64_t pool_rows = 0;
   std::map<std::string, CheckpointFileEntry> files;  // every listed file, by name
-  std::string text;  // manifest.json as stored
+  std::string text;                                  // manifest.json as stored
 };
 
 // Checks the manifest (schema, fields, consistency of the dims, normaliser statistics), and the

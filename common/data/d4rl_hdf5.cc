@@ -546,8 +546,8 @@ void WriteAuxiliary(H5::H5File& file, const AuxiliaryArray& a) {
 }
 
 absl::Status ValidateAuxiliary(const std::string& path, const std::vector<AuxiliaryArray>& aux) {
-  static const char* kReserved[] = {"observations", "actions", "rewards", "terminals", "timeouts",
-                                    "next_observations", "infos"};
+  static const char* kReserved[] = {"observations", "actions",           "rewards", "terminals",
+                                    "timeouts",     "next_observations", "infos"};
   std::vector<std::string> seen;
   for (const AuxiliaryArray& a : aux) {
     const size_t slash = a.key.find('/');
@@ -556,11 +556,12 @@ absl::Status ValidateAuxiliary(const std::string& path, const std::vector<Auxili
                (slash != std::string::npos &&
                 (slash + 1 == a.key.size() || a.key.find('/', slash + 1) != std::string::npos));
     for (const char* r : kReserved) bad |= top == r;
-    for (const std::string& k : seen) bad |= k == a.key || k == top || a.key == k.substr(0, k.find('/'));
+    for (const std::string& k : seen)
+      bad |= k == a.key || k == top || a.key == k.substr(0, k.find('/'));
     if (bad) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          path, ": auxiliary key '", a.key,
-          "' is empty, repeated, nested too deep, or clashes with a D4RL key"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ": auxiliary key '", a.key,
+                       "' is empty, repeated, nested too deep, or clashes with a D4RL key"));
     }
     seen.push_back(a.key);
   }

@@ -23,10 +23,9 @@ absl::Status CheckFinite(const std::string& source, const char* key,
   for (size_t i = 0; i < values.size(); ++i) {
     if (!std::isfinite(values[i])) {
       const int64_t c = std::max<int64_t>(cols, 1);
-      return absl::InvalidArgumentError(
-          absl::StrCat(source, ": key '", key, "' holds a non-finite value (", values[i],
-                       ") at row ", static_cast<int64_t>(i) / c, ", column ",
-                       static_cast<int64_t>(i) % c));
+      return absl::InvalidArgumentError(absl::StrCat(
+          source, ": key '", key, "' holds a non-finite value (", values[i], ") at row ",
+          static_cast<int64_t>(i) / c, ", column ", static_cast<int64_t>(i) % c));
     }
   }
   return absl::OkStatus();
@@ -83,8 +82,8 @@ absl::Status ValidateDataset(const Dataset& d, const std::string& source) {
     }
     if (d.next_observations.cols != d.observations.cols) {
       return absl::InvalidArgumentError(absl::StrCat(
-          source, ": key 'next_observations' has ", d.next_observations.cols,
-          " columns, expected ", d.observations.cols, " (the width of 'observations')"));
+          source, ": key 'next_observations' has ", d.next_observations.cols, " columns, expected ",
+          d.observations.cols, " (the width of 'observations')"));
     }
   }
   if (!d.goals.empty()) {

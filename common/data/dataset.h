@@ -32,15 +32,15 @@ struct FloatMatrix {
 };
 
 struct Dataset {
-  FloatMatrix observations;           // [N, obs_dim]            required
-  FloatMatrix actions;                // [N, action_dim]         required
-  std::vector<float> rewards;         // [N]                     required
-  std::vector<uint8_t> terminals;     // [N], 0 or 1             required
-  std::vector<uint8_t> timeouts;      // [N], 0 or 1             required (all 0 when a file lacks it)
-  FloatMatrix next_observations;      // [N, obs_dim] or empty   optional
-  FloatMatrix goals;                  // infos/goal [N, g] or empty
-  FloatMatrix qpos;                   // infos/qpos [N, nq] or empty
-  FloatMatrix qvel;                   // infos/qvel [N, nv] or empty
+  FloatMatrix observations;        // [N, obs_dim]            required
+  FloatMatrix actions;             // [N, action_dim]         required
+  std::vector<float> rewards;      // [N]                     required
+  std::vector<uint8_t> terminals;  // [N], 0 or 1             required
+  std::vector<uint8_t> timeouts;   // [N], 0 or 1             required (all 0 when a file lacks it)
+  FloatMatrix next_observations;   // [N, obs_dim] or empty   optional
+  FloatMatrix goals;               // infos/goal [N, g] or empty
+  FloatMatrix qpos;                // infos/qpos [N, nq] or empty
+  FloatMatrix qvel;                // infos/qvel [N, nv] or empty
   // Root attribute `env_name` (e.g. "maze2d-umaze"): written by rtdiff's generator, empty when a
   // file does not say (D4RL's own files do not).
   std::string env_name;

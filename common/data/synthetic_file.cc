@@ -1,15 +1,15 @@
 #include "common/data/synthetic_file.h"
 
 #include "absl/strings/str_cat.h"
-#include "common/data/d4rl_hdf5.h"
 #include "common/base/status_macros.h"
+#include "common/data/d4rl_hdf5.h"
 
 namespace rtdiff {
 namespace {
 
 using Type = AuxiliaryArray::Type;
-constexpr const char* kIntKeys[] = {"job", "seed", "state_index", "noise_index", "length",
-                                    "first_transition"};
+constexpr const char* kIntKeys[] = {"job",         "seed",   "state_index",
+                                    "noise_index", "length", "first_transition"};
 
 }  // namespace
 
@@ -18,7 +18,8 @@ absl::Status WriteSyntheticFile(const std::string& path, const std::string& env_
   Dataset d = batch.ToDataset();
   d.env_name = env_name;
   std::vector<AuxiliaryArray> arrays;
-  for (const char* key : kIntKeys) arrays.push_back({absl::StrCat("trajectories/", key), Type::kInt64, {}, {}});
+  for (const char* key : kIntKeys)
+    arrays.push_back({absl::StrCat("trajectories/", key), Type::kInt64, {}, {}});
   arrays.push_back({"trajectories/cut_distance", Type::kFloat32, {}, {}});
   for (const TrajectoryRecord& t : batch.trajectories) {
     arrays[0].ints.push_back(t.job);
@@ -41,8 +42,9 @@ absl::StatusOr<TransitionBatch> ReadSyntheticFile(const std::string& path, std::
   if (env_name != nullptr) *env_name = d.env_name;
   std::vector<AuxiliaryArray> arrays;
   for (const char* key : kIntKeys) {
-    RTDIFF_ASSIGN_OR_RETURN(AuxiliaryArray a,
-                            ReadAuxiliaryArray(path, absl::StrCat("trajectories/", key), Type::kInt64));
+    RTDIFF_ASSIGN_OR_RETURN(
+        AuxiliaryArray a,
+        ReadAuxiliaryArray(path, absl::StrCat("trajectories/", key), Type::kInt64));
     arrays.push_back(std::move(a));
   }
   RTDIFF_ASSIGN_OR_RETURN(AuxiliaryArray cut,
@@ -50,14 +52,13 @@ absl::StatusOr<TransitionBatch> ReadSyntheticFile(const std::string& path, std::
   const size_t count = arrays[0].ints.size();
   for (const AuxiliaryArray& a : arrays) {
     if (a.ints.size() != count) {
-      return absl::InvalidArgumentError(absl::StrCat(path, ": key '", a.key, "' has ",
-                                                     a.ints.size(), " rows, expected ", count));
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ": key '", a.key, "' has ", a.ints.size(), " rows, expected ", count));
     }
   }
   if (cut.floats.size() != count) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        path, ": key 'trajectories/cut_distance' has ", cut.floats.size(), " rows, expected ",
-        count));
+    return absl::InvalidArgumentError(absl::StrCat(path, ": key 'trajectories/cut_distance' has ",
+                                                   cut.floats.size(), " rows, expected ", count));
   }
   TransitionBatch batch;
   batch.observations = std::move(d.observations);
@@ -85,9 +86,9 @@ absl::StatusOr<TransitionBatch> ReadSyntheticFile(const std::string& path, std::
     batch.trajectories.push_back(t);
   }
   if (expected_first != batch.size()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        path, ": trajectories/length sums to ", expected_first, ", but the file has ",
-        batch.size(), " transitions"));
+    return absl::InvalidArgumentError(absl::StrCat(path, ": trajectories/length sums to ",
+                                                   expected_first, ", but the file has ",
+                                                   batch.size(), " transitions"));
   }
   return batch;
 }

@@ -17,11 +17,11 @@ namespace rtdiff {
 struct TrajectoryRecord {
   int64_t job = 0;
   uint64_t job_seed = 0;
-  int64_t state_index = 0;  // which of the job's K initial states (0..K−1)
-  int64_t noise_index = 0;  // 0..n−1
-  int64_t length = 0;       // transitions kept (after truncation and the exact-N cut)
+  int64_t state_index = 0;       // which of the job's K initial states (0..K−1)
+  int64_t noise_index = 0;       // 0..n−1
+  int64_t length = 0;            // transitions kept (after truncation and the exact-N cut)
   int64_t first_transition = 0;  // offset of its first transition in the batch
-  float cut_distance = -1;  // d of the first state past dis_M, or −1 when nothing was cut
+  float cut_distance = -1;       // d of the first state past dis_M, or −1 when nothing was cut
 };
 
 // Transitions in D4RL form plus their trajectories. The last transition of every trajectory

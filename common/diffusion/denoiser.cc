@@ -110,11 +110,10 @@ void DenoiserImpl::ForwardInference(const torch::Tensor& x_scaled, const torch::
 }
 
 std::vector<std::pair<int64_t, int64_t>> DenoiserImpl::LinearShapes() const {
-  std::vector<std::pair<int64_t, int64_t>> shapes = {
-      {config_.fourier_dim + 1, config_.time_dim},
-      {config_.time_dim, config_.time_dim},
-      {sample_dim_ + cond_dim_, config_.time_dim},
-      {config_.time_dim, config_.width}};
+  std::vector<std::pair<int64_t, int64_t>> shapes = {{config_.fourier_dim + 1, config_.time_dim},
+                                                     {config_.time_dim, config_.time_dim},
+                                                     {sample_dim_ + cond_dim_, config_.time_dim},
+                                                     {config_.time_dim, config_.width}};
   for (int64_t i = 0; i < config_.depth; ++i) shapes.push_back({config_.width, config_.width});
   shapes.push_back({config_.width, sample_dim_});
   return shapes;

@@ -25,12 +25,12 @@ namespace rtdiff {
 
 // Buffers for ForwardInference at one batch size; allocate once per sampling call.
 struct DenoiserWorkspace {
-  torch::Tensor input;     // [B, d_in + d_cond]: x·c_in, then cond (constant across steps)
-  torch::Tensor fourier;   // [B, 1 + fourier_dim]
+  torch::Tensor input;        // [B, d_in + d_cond]: x·c_in, then cond (constant across steps)
+  torch::Tensor fourier;      // [B, 1 + fourier_dim]
   torch::Tensor time_hidden;  // [B, time_dim]
   torch::Tensor projected;    // [B, time_dim]
-  torch::Tensor hidden;    // [B, W]
-  torch::Tensor activated; // [B, W]
+  torch::Tensor hidden;       // [B, W]
+  torch::Tensor activated;    // [B, W]
 };
 
 class DenoiserImpl : public torch::nn::Module {

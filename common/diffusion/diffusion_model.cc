@@ -7,10 +7,10 @@
 #include <map>
 
 #include "absl/strings/str_cat.h"
-#include "common/diffusion/diffusion_model_internal.h"
-#include "common/diffusion/edm.h"
 #include "common/base/rng.h"
 #include "common/base/status_macros.h"
+#include "common/diffusion/diffusion_model_internal.h"
+#include "common/diffusion/edm.h"
 
 namespace rtdiff {
 
@@ -23,25 +23,25 @@ struct DiffusionModel::Impl {
 };
 
 Denoiser& DiffusionModelAccess::Net(DiffusionModel& model) { return model.impl_->net; }
-const Denoiser& DiffusionModelAccess::Net(const DiffusionModel& model) {
-  return model.impl_->net;
-}
+const Denoiser& DiffusionModelAccess::Net(const DiffusionModel& model) { return model.impl_->net; }
 
-absl::StatusOr<std::unique_ptr<DiffusionModel>> DiffusionModel::Create(
-    const ModelSpec& spec, const NormalizerStats& stats, uint64_t init_seed) {
+absl::StatusOr<std::unique_ptr<DiffusionModel>> DiffusionModel::Create(const ModelSpec& spec,
+                                                                       const NormalizerStats& stats,
+                                                                       uint64_t init_seed) {
   RTDIFF_RETURN_IF_ERROR(ValidateModelSpec(spec));
-  RTDIFF_ASSIGN_OR_RETURN(Normalizer normalizer, Normalizer::FromStats(stats, spec.layout, spec.encoding));
+  RTDIFF_ASSIGN_OR_RETURN(Normalizer normalizer,
+                          Normalizer::FromStats(stats, spec.layout, spec.encoding));
   try {
     Denoiser net(spec.layout.sample_dim(), spec.layout.cond_dim(), spec.net, init_seed);
     return std::unique_ptr<DiffusionModel>(
         new DiffusionModel(std::make_unique<Impl>(spec, std::move(normalizer), std::move(net))));
   } catch (const c10::Error& e) {
-    return absl::InternalError(absl::StrCat("LibTorch failed building the denoiser: ",
-                                            e.what_without_backtrace()));
+    return absl::InternalError(
+        absl::StrCat("LibTorch failed building the denoiser: ", e.what_without_backtrace()));
   } catch (const std::bad_alloc&) {
-    return absl::ResourceExhaustedError(absl::StrCat(
-        "out of memory building a denoiser of width ", spec.net.width, " and depth ",
-        spec.net.depth));
+    return absl::ResourceExhaustedError(absl::StrCat("out of memory building a denoiser of width ",
+                                                     spec.net.width, " and depth ",
+                                                     spec.net.depth));
   }
 }
 
@@ -87,8 +87,8 @@ absl::StatusOr<FloatMatrix> DiffusionModel::Sample(const FloatMatrix& conditions
                                                            : DrawInitialNoise(rows, options.seed);
     if (initial.rows != rows || initial.cols != dim) {
       return absl::InvalidArgumentError(absl::StrCat("initial noise is [", initial.rows, ", ",
-                                                     initial.cols, "], expected [", rows, ", ",
-                                                     dim, "]"));
+                                                     initial.cols, "], expected [", rows, ", ", dim,
+                                                     "]"));
     }
     HeunSamplerInputs in;
     in.initial_noise = torch::from_blob(initial.data.data(), {rows, dim}, torch::kFloat32);
@@ -112,8 +112,8 @@ absl::StatusOr<FloatMatrix> DiffusionModel::Sample(const FloatMatrix& conditions
                                     cdim > 0 ? conditions.data.data() : nullptr);
     return out;
   } catch (const c10::Error& e) {
-    return absl::InternalError(absl::StrCat("LibTorch failed while sampling: ",
-                                            e.what_without_backtrace()));
+    return absl::InternalError(
+        absl::StrCat("LibTorch failed while sampling: ", e.what_without_backtrace()));
   }
 }
 
@@ -150,9 +150,10 @@ absl::Status DiffusionModel::LoadWeights(const std::string& path) {
   auto check = [&](const std::string& name, const torch::Tensor& t) -> absl::Status {
     const auto& want = expected[name];
     if (t.sizes().vec() != want) {
-      return absl::FailedPreconditionError(absl::StrCat(
-          path, ": tensor '", name, "' has shape ", c10::str(t.sizes()), ", expected ",
-          c10::str(c10::IntArrayRef(want)), " (the dims in the manifest disagree with the weights)"));
+      return absl::FailedPreconditionError(
+          absl::StrCat(path, ": tensor '", name, "' has shape ", c10::str(t.sizes()), ", expected ",
+                       c10::str(c10::IntArrayRef(want)),
+                       " (the dims in the manifest disagree with the weights)"));
     }
     return absl::OkStatus();
   };

@@ -40,14 +40,14 @@ class DiffusionModel {
   int64_t num_parameters() const;
 
   struct SampleOptions {
-    int64_t steps = 0;       // Heun steps; 0 = spec().edm.sampling_steps
+    int64_t steps = 0;  // Heun steps; 0 = spec().edm.sampling_steps
     uint64_t seed = 0;
     // Optional standard-normal initial noises [rows, sample_dim] (e.g. from noise control);
     // when null they are drawn from the seed. Not owned.
     const FloatMatrix* initial_noise = nullptr;
     // Noise-control the churn noise in runs of this many rows (HeunSamplerInputs::noise_group).
     int64_t noise_group = 0;
-    const std::atomic<bool>* cancel = nullptr;  // checked before every step; not owned
+    const std::atomic<bool>* cancel = nullptr;      // checked before every step; not owned
     std::function<void(int64_t, int64_t)> on_step;  // (steps done, steps)
   };
 

@@ -43,7 +43,8 @@ torch::Tensor EdmLoss(Denoiser& net, const EdmConfig& c, const torch::Tensor& x0
   const torch::Tensor sigma = (torch::randn({batch}, gen) * c.p_std + c.p_mean).exp();
   torch::Tensor noised = x0 + torch::randn({batch, dim}, gen) * sigma.reshape({-1, 1});
   if (inpaint_dims > 0) {
-    noised = torch::cat({x0.narrow(1, 0, inpaint_dims), noised.narrow(1, inpaint_dims, dim - inpaint_dims)}, 1);
+    noised = torch::cat(
+        {x0.narrow(1, 0, inpaint_dims), noised.narrow(1, inpaint_dims, dim - inpaint_dims)}, 1);
   }
   const torch::Tensor denoised = PreconditionedDenoise(net, c, noised, sigma, cond);
   const double sd2 = c.sigma_data * c.sigma_data;
@@ -60,8 +61,8 @@ absl::StatusOr<torch::Tensor> HeunSample(const DenoiserImpl& net, const EdmConfi
         absl::StrCat("initial noise must be [B, ", net.sample_dim(), "]"));
   }
   const int64_t batch = in.initial_noise.size(0), dim = net.sample_dim();
-  if (net.cond_dim() > 0 && (!in.cond.defined() || in.cond.size(0) != batch ||
-                             in.cond.size(1) != net.cond_dim())) {
+  if (net.cond_dim() > 0 &&
+      (!in.cond.defined() || in.cond.size(0) != batch || in.cond.size(1) != net.cond_dim())) {
     return absl::InvalidArgumentError(
         absl::StrCat("condition must be [", batch, ", ", net.cond_dim(), "]"));
   }
@@ -72,8 +73,8 @@ absl::StatusOr<torch::Tensor> HeunSample(const DenoiserImpl& net, const EdmConfi
   if (in.churn_generator == nullptr) return absl::InvalidArgumentError("no churn generator");
   if (in.steps < 1) return absl::InvalidArgumentError("steps must be >= 1");
   if (in.noise_group >= 2 && batch % in.noise_group != 0) {
-    return absl::InvalidArgumentError(absl::StrCat("noise_group ", in.noise_group,
-                                                   " does not divide the batch of ", batch));
+    return absl::InvalidArgumentError(
+        absl::StrCat("noise_group ", in.noise_group, " does not divide the batch of ", batch));
   }
 
   c10::InferenceMode inference;

@@ -7,11 +7,11 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
+#include "common/base/rng.h"
+#include "common/base/status_macros.h"
 #include "common/diffusion/diffusion_model_internal.h"
 #include "common/diffusion/edm.h"
 #include "common/model/normalizer.h"
-#include "common/base/rng.h"
-#include "common/base/status_macros.h"
 
 namespace rtdiff {
 namespace {
@@ -19,8 +19,10 @@ namespace {
 constexpr int64_t kLargeDatasetWindows = 800000;
 
 absl::Status ValidateOptions(const TrainOptions& o) {
-  if (o.steps < 1) return absl::InvalidArgumentError(absl::StrCat("steps must be >= 1, got ", o.steps));
-  if (o.batch < 0) return absl::InvalidArgumentError(absl::StrCat("batch must be >= 1, got ", o.batch));
+  if (o.steps < 1)
+    return absl::InvalidArgumentError(absl::StrCat("steps must be >= 1, got ", o.steps));
+  if (o.batch < 0)
+    return absl::InvalidArgumentError(absl::StrCat("batch must be >= 1, got ", o.batch));
   if (!(o.lr > 0) || !std::isfinite(o.lr)) {
     return absl::InvalidArgumentError(absl::StrCat("lr must be > 0, got ", o.lr));
   }
@@ -58,14 +60,14 @@ absl::StatusOr<TrainedModel> TrainDiffusionModel(const Dataset& dataset,
   const int64_t horizon = options.direction == Direction::kTransition ? 0 : options.horizon;
   RTDIFF_ASSIGN_OR_RETURN(TrajectoryWindows windows,
                           TrajectoryWindows::Create(dataset, options.direction, horizon));
-  const int64_t batch = options.batch > 0 ? options.batch
+  const int64_t batch = options.batch > 0                        ? options.batch
                         : windows.size() >= kLargeDatasetWindows ? 1024
                                                                  : 256;
   if (batch > windows.size()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "batch ", batch, " is larger than the dataset's ", windows.size(), " training windows (",
-        windows.episodes_used(), " episodes used, ", windows.episodes_skipped(),
-        " shorter than horizon + 1 skipped)"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("batch ", batch, " is larger than the dataset's ", windows.size(),
+                     " training windows (", windows.episodes_used(), " episodes used, ",
+                     windows.episodes_skipped(), " shorter than horizon + 1 skipped)"));
   }
   ModelSpec spec;
   spec.env_name = options.env_name;
@@ -94,10 +96,9 @@ absl::StatusOr<TrainedModel> TrainDiffusionModel(const Dataset& dataset,
     Denoiser& net = DiffusionModelAccess::Net(*model);
     Denoiser& ema_net = DiffusionModelAccess::Net(*ema);
     net->train();
-    torch::optim::AdamW optimizer(
-        net->parameters(), torch::optim::AdamWOptions(options.lr)
-                               .betas({0.9, 0.99})
-                               .weight_decay(options.weight_decay));
+    torch::optim::AdamW optimizer(net->parameters(), torch::optim::AdamWOptions(options.lr)
+                                                         .betas({0.9, 0.99})
+                                                         .weight_decay(options.weight_decay));
     at::Generator gen = at::detail::createCPUGenerator(MixSeed(options.seed, 11));
     Rng batch_rng(MixSeed(options.seed, 12));
     const WindowLayout& layout = spec.layout;
@@ -136,8 +137,8 @@ absl::StatusOr<TrainedModel> TrainDiffusionModel(const Dataset& dataset,
 
       const double loss_value = loss.item<double>();
       if (!std::isfinite(loss_value)) {
-        return absl::InternalError(absl::StrCat("training loss became non-finite at step ", step,
-                                                "; try a lower lr"));
+        return absl::InternalError(
+            absl::StrCat("training loss became non-finite at step ", step, "; try a lower lr"));
       }
       interval_loss += loss_value;
       progress_loss += loss_value;
@@ -163,8 +164,7 @@ absl::StatusOr<TrainedModel> TrainDiffusionModel(const Dataset& dataset,
         absl::StrCat("LibTorch failed while training: ", e.what_without_backtrace()));
   }
   summary.partial = summary.steps_done < options.steps;
-  summary.seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   if (!summary.loss_log.empty()) {
     summary.first_loss = summary.loss_log.front().loss;
     summary.final_loss = summary.loss_log.back().loss;

@@ -16,30 +16,30 @@
 
 #include "absl/status/statusor.h"
 #include "common/data/dataset.h"
-#include "common/model/diffusion_config.h"
 #include "common/diffusion/diffusion_model.h"
+#include "common/model/diffusion_config.h"
 #include "common/model/train_summary.h"
 #include "common/model/trajectory_windows.h"
 
 namespace rtdiff {
 
 struct TrainOptions {
-  std::string env_name;                 // recorded in the model spec
+  std::string env_name;  // recorded in the model spec
   Direction direction = Direction::kReverse;
-  int64_t horizon = 32;                 // L; ignored (0) for the transition direction
-  WindowEncoding encoding;              // increments, reward weight 1 (window_encoding.h)
-  DenoiserConfig net;                   // W = 1024, depth 6
+  int64_t horizon = 32;     // L; ignored (0) for the transition direction
+  WindowEncoding encoding;  // increments, reward weight 1 (window_encoding.h)
+  DenoiserConfig net;       // W = 1024, depth 6
   EdmConfig edm;
-  int64_t steps = 100000;               // optimiser steps, >= 1
-  int64_t batch = 0;                    // 0 = 256, or 1024 when there are >= 800k windows
-  double lr = 3e-4;                     // peak learning rate, > 0
-  double weight_decay = 0.0;            // AdamW decoupled weight decay
-  double grad_clip = 1.0;               // max global gradient norm
+  int64_t steps = 100000;     // optimiser steps, >= 1
+  int64_t batch = 0;          // 0 = 256, or 1024 when there are >= 800k windows
+  double lr = 3e-4;           // peak learning rate, > 0
+  double weight_decay = 0.0;  // AdamW decoupled weight decay
+  double grad_clip = 1.0;     // max global gradient norm
   double ema_decay = 0.995;
   int64_t ema_every = 10;
-  uint64_t seed = 0;                    // weights, batches and noise
-  int64_t loss_log_every = 100;         // one LossRecord per this many steps (mean loss), or
-                                        // per steps/10 when that is smaller
+  uint64_t seed = 0;             // weights, batches and noise
+  int64_t loss_log_every = 100;  // one LossRecord per this many steps (mean loss), or
+                                 // per steps/10 when that is smaller
   // Called every `progress_every` steps with (step, steps, mean loss since the last call).
   std::function<void(int64_t, int64_t, double)> progress;
   int64_t progress_every = 10;

@@ -33,8 +33,8 @@
 #include <cstdint>
 
 #include "absl/status/statusor.h"
-#include "common/data/dataset.h"
 #include "common/base/rng.h"
+#include "common/data/dataset.h"
 
 namespace rtdiff {
 

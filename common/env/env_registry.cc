@@ -38,8 +38,8 @@ absl::StatusOr<EnvSpec> FindEnvSpec(const std::string& name) {
   for (const EnvSpec& spec : Registry()) {
     if (spec.name == base) return spec;
   }
-  return absl::NotFoundError(absl::StrCat("unknown env '", name,
-                                          "'; valid names: ", absl::StrJoin(EnvNames(), ", ")));
+  return absl::NotFoundError(
+      absl::StrCat("unknown env '", name, "'; valid names: ", absl::StrJoin(EnvNames(), ", ")));
 }
 
 std::vector<std::string> EnvNames() {

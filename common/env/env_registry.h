@@ -17,12 +17,12 @@ namespace rtdiff {
 enum class RewardType { kSparse, kDense };
 
 struct EnvSpec {
-  std::string name;           // canonical name, e.g. "maze2d-umaze"
-  std::string layout;         // D4RL layout string
+  std::string name;    // canonical name, e.g. "maze2d-umaze"
+  std::string layout;  // D4RL layout string
   RewardType reward_type = RewardType::kSparse;
-  int max_episode_steps = 0;  // gym TimeLimit: 300 / 600 / 800
-  double ref_min_score = 0;   // D4RL random-policy return (100 episodes)
-  double ref_max_score = 0;   // D4RL reference-controller return (100 episodes)
+  int max_episode_steps = 0;          // gym TimeLimit: 300 / 600 / 800
+  double ref_min_score = 0;           // D4RL random-policy return (100 episodes)
+  double ref_max_score = 0;           // D4RL reference-controller return (100 episodes)
   int64_t default_dataset_steps = 0;  // D4RL dataset size: 1M / 2M / 4M
 };
 

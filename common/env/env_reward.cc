@@ -28,7 +28,8 @@ absl::StatusOr<EnvReward> EnvReward::ForEnv(const std::string& env_name) {
         absl::StrCat(env_name, ": the layout has no goal cell, so no evaluation goal"));
   }
   const GridCell goal = layout->goal();
-  return EnvReward(*std::move(spec), {static_cast<double>(goal.row), static_cast<double>(goal.col)});
+  return EnvReward(*std::move(spec),
+                   {static_cast<double>(goal.row), static_cast<double>(goal.col)});
 }
 
 double EnvReward::operator()(const float* obs) const {

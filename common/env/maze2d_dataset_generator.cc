@@ -4,8 +4,8 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
-#include "common/env/maze2d_env.h"
 #include "common/base/status_macros.h"
+#include "common/env/maze2d_env.h"
 #include "common/env/waypoint_controller.h"
 
 namespace rtdiff {
@@ -22,8 +22,7 @@ std::array<double, 2> DrawGoal(const MazeLayout& layout, Rng& rng) {
 absl::StatusOr<Dataset> GenerateMaze2dDataset(const EnvSpec& spec,
                                               const Maze2dGeneratorOptions& options) {
   if (options.steps <= 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("steps must be > 0, got ", options.steps));
+    return absl::InvalidArgumentError(absl::StrCat("steps must be > 0, got ", options.steps));
   }
   if (!(options.action_noise >= 0.0) || !std::isfinite(options.action_noise)) {
     return absl::InvalidArgumentError(

@@ -6,8 +6,9 @@
 // the clip. Rewards are then relabelled, as D4RL's relabel_maze2d_rewards.py does, for the
 // EVALUATION goal (the layout's G cell, the env's default target), not for each row's own goal:
 // sparse 1 if ‖obs_xy − G‖ ≤ 0.5, dense exp(−dist), so rewards[t] scores observations[t] (as
-// stored, float32) for the task the agent is evaluated on — exactly EnvReward (env_reward.h). Keys: observations, actions, rewards, terminals (all 0),
-// timeouts, infos/goal (the row's controller goal), infos/qpos, infos/qvel.
+// stored, float32) for the task the agent is evaluated on — exactly EnvReward (env_reward.h). Keys:
+// observations, actions, rewards, terminals (all 0), timeouts, infos/goal (the row's controller
+// goal), infos/qpos, infos/qvel.
 //
 // One deliberate difference from D4RL's script: after a done row D4RL keeps the stale observation
 // for the next row while the simulator has moved on (so its next row's observation disagrees with

@@ -66,8 +66,8 @@ absl::StatusOr<std::unique_ptr<Maze2dEnv>> Maze2dEnv::Create(const EnvSpec& spec
     return absl::InvalidArgumentError(absl::StrCat(spec.name, ": ", layout.status().message()));
   }
   if (spec.max_episode_steps <= 0) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        spec.name, ": max_episode_steps is ", spec.max_episode_steps, ", expected > 0"));
+    return absl::InvalidArgumentError(absl::StrCat(spec.name, ": max_episode_steps is ",
+                                                   spec.max_episode_steps, ", expected > 0"));
   }
   const std::string xml = BuildMjcf(*layout);
   // mjVFS is ~2 MB; keep it off the stack.
@@ -82,7 +82,8 @@ absl::StatusOr<std::unique_ptr<Maze2dEnv>> Maze2dEnv::Create(const EnvSpec& spec
   mjModel* model = mj_loadXML(kVfsFileName, vfs.get(), error, sizeof(error));
   mj_deleteVFS(vfs.get());
   if (model == nullptr) {
-    return absl::InternalError(absl::StrCat(spec.name, ": MuJoCo rejected the maze model: ", error));
+    return absl::InternalError(
+        absl::StrCat(spec.name, ": MuJoCo rejected the maze model: ", error));
   }
   mjData* data = mj_makeData(model);
   if (data == nullptr) {

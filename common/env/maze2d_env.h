@@ -19,9 +19,9 @@
 #include <string>
 
 #include "absl/status/statusor.h"
+#include "common/base/rng.h"
 #include "common/env/env_registry.h"
 #include "common/env/maze_layout.h"
-#include "common/base/rng.h"
 
 struct mjModel_;
 struct mjData_;

@@ -43,10 +43,9 @@ absl::StatusOr<MazeLayout> MazeLayout::Parse(std::string_view spec) {
           ++goals;
           break;
         default:
-          return absl::InvalidArgumentError(absl::StrCat("maze layout: unknown tile '",
-                                                         std::string(1, tile), "' at row ", r,
-                                                         ", column ", c,
-                                                         "; expected '#', 'O' or 'G'"));
+          return absl::InvalidArgumentError(
+              absl::StrCat("maze layout: unknown tile '", std::string(1, tile), "' at row ", r,
+                           ", column ", c, "; expected '#', 'O' or 'G'"));
       }
     }
   }
@@ -89,9 +88,7 @@ GridCell MazeLayout::CellAtPosition(double x, double y) const {
   return {static_cast<int>(std::floor(x + offset)), static_cast<int>(std::floor(y + offset))};
 }
 
-bool MazeLayout::PositionInWall(double x, double y) const {
-  return IsWall(CellAtPosition(x, y));
-}
+bool MazeLayout::PositionInWall(double x, double y) const { return IsWall(CellAtPosition(x, y)); }
 
 double MazeLayout::DepthInsideWall(double x, double y) const {
   const GridCell c = CellAtPosition(x, y);

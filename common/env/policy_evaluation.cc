@@ -43,8 +43,7 @@ std::vector<std::string> BuiltinPolicyNames() {
 }
 
 absl::StatusOr<std::unique_ptr<Policy>> MakeBuiltinPolicy(const std::string& name,
-                                                          const MazeLayout& layout,
-                                                          uint64_t seed) {
+                                                          const MazeLayout& layout, uint64_t seed) {
   if (name == "random") return std::make_unique<RandomPolicy>(seed);
   if (name == "controller") return std::make_unique<ControllerPolicy>(layout, seed, true);
   if (name == "reference-controller") {
@@ -57,8 +56,7 @@ absl::StatusOr<std::unique_ptr<Policy>> MakeBuiltinPolicy(const std::string& nam
 absl::StatusOr<EvaluationSummary> EvaluatePolicy(Maze2dEnv& env, Policy& policy,
                                                  const EvaluationOptions& options) {
   if (options.episodes <= 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("episodes must be > 0, got ", options.episodes));
+    return absl::InvalidArgumentError(absl::StrCat("episodes must be > 0, got ", options.episodes));
   }
   EvaluationSummary summary;
   for (int k = 0; k < options.episodes; ++k) {

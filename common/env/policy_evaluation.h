@@ -45,8 +45,8 @@ struct EvaluationOptions {
 struct EvaluationSummary {
   std::vector<double> returns;
   double mean_return = 0;
-  double std_return = 0;       // population std over episodes
-  double stderr_return = 0;    // std / sqrt(episodes)
+  double std_return = 0;        // population std over episodes
+  double stderr_return = 0;     // std / sqrt(episodes)
   double normalized_score = 0;  // of the mean return
   double normalized_stderr = 0;
 };

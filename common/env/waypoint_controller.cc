@@ -108,8 +108,8 @@ WaypointController::Decision WaypointController::Act(const std::array<double, 2>
     decision.action[i] = std::clamp(
         kProportionalGain * (waypoint[i] - position[i]) + kDerivativeGain * velocity[i], -1.0, 1.0);
   }
-  if (not_solved && Distance(position, waypoint) < kSolveThreshold &&
-      moved < kVelocityThreshold && waypoint_index_ + 1 < waypoints_.size()) {
+  if (not_solved && Distance(position, waypoint) < kSolveThreshold && moved < kVelocityThreshold &&
+      waypoint_index_ + 1 < waypoints_.size()) {
     ++waypoint_index_;
   }
   previous_position_ = position;

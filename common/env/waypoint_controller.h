@@ -17,8 +17,8 @@
 #include <array>
 #include <vector>
 
-#include "common/env/maze_layout.h"
 #include "common/base/rng.h"
+#include "common/env/maze_layout.h"
 
 namespace rtdiff {
 

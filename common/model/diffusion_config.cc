@@ -46,13 +46,14 @@ absl::Status ValidateModelSpec(const ModelSpec& spec) {
     if (auto s = AtLeast(field, value, minimum); !s.ok()) return s;
   }
   // Upper bounds keep a corrupt or hostile manifest from asking for absurd allocations.
-  for (auto [field, value, maximum] : {std::tuple{"width", spec.net.width, int64_t{16384}},
-                                       std::tuple{"depth", spec.net.depth, int64_t{64}},
-                                       std::tuple{"time_dim", spec.net.time_dim, kMaxTimeDim},
-                                       std::tuple{"fourier_dim", spec.net.fourier_dim, int64_t{1024}},
-                                       std::tuple{"horizon", spec.layout.horizon, int64_t{4096}},
-                                       std::tuple{"obs_dim", spec.layout.obs_dim, int64_t{4096}},
-                                       std::tuple{"action_dim", spec.layout.action_dim, int64_t{4096}}}) {
+  for (auto [field, value, maximum] :
+       {std::tuple{"width", spec.net.width, int64_t{16384}},
+        std::tuple{"depth", spec.net.depth, int64_t{64}},
+        std::tuple{"time_dim", spec.net.time_dim, kMaxTimeDim},
+        std::tuple{"fourier_dim", spec.net.fourier_dim, int64_t{1024}},
+        std::tuple{"horizon", spec.layout.horizon, int64_t{4096}},
+        std::tuple{"obs_dim", spec.layout.obs_dim, int64_t{4096}},
+        std::tuple{"action_dim", spec.layout.action_dim, int64_t{4096}}}) {
     if (value > maximum) {
       return absl::InvalidArgumentError(
           absl::StrCat(field, " must be <= ", maximum, ", got ", value));
@@ -69,12 +70,10 @@ absl::Status ValidateModelSpec(const ModelSpec& spec) {
   } else if (auto s = AtLeast("horizon", spec.layout.horizon, 1); !s.ok()) {
     return s;
   }
-  for (auto [field, value] : {std::tuple{"sigma_data", spec.edm.sigma_data},
-                              std::tuple{"sigma_min", spec.edm.sigma_min},
-                              std::tuple{"sigma_max", spec.edm.sigma_max},
-                              std::tuple{"rho", spec.edm.rho},
-                              std::tuple{"p_std", spec.edm.p_std},
-                              std::tuple{"s_noise", spec.edm.s_noise}}) {
+  for (auto [field, value] :
+       {std::tuple{"sigma_data", spec.edm.sigma_data}, std::tuple{"sigma_min", spec.edm.sigma_min},
+        std::tuple{"sigma_max", spec.edm.sigma_max}, std::tuple{"rho", spec.edm.rho},
+        std::tuple{"p_std", spec.edm.p_std}, std::tuple{"s_noise", spec.edm.s_noise}}) {
     if (auto s = Positive(field, value); !s.ok()) return s;
   }
   if (spec.edm.sigma_min >= spec.edm.sigma_max) {

@@ -14,12 +14,12 @@ namespace rtdiff {
 
 // SynthER's residual MLP.
 struct DenoiserConfig {
-  int64_t width = 1024;     // W; the paper uses 4096
-  int64_t depth = 6;        // residual blocks
+  int64_t width = 1024;  // W; the paper uses 4096
+  int64_t depth = 6;     // residual blocks
   // Width of the input projection and the time embedding. SynthER's 128; see DefaultTimeDim for
   // why trajectory windows need more.
   int64_t time_dim = 128;
-  int64_t fourier_dim = 16; // random Fourier features (→ 17 with the raw c_noise)
+  int64_t fourier_dim = 16;  // random Fourier features (→ 17 with the raw c_noise)
 };
 
 // The time_dim `rtdiff train` uses unless told otherwise: SynthER's 128 when the denoiser's input

@@ -36,8 +36,7 @@ absl::Status CheckVector(const char* field, const std::vector<float>& v, int64_t
 
 }  // namespace
 
-absl::StatusOr<Normalizer> Normalizer::Fit(const Dataset& dataset,
-                                           const TrajectoryWindows& windows,
+absl::StatusOr<Normalizer> Normalizer::Fit(const Dataset& dataset, const TrajectoryWindows& windows,
                                            const WindowEncoding& encoding) {
   RTDIFF_RETURN_IF_ERROR(ValidateWindowEncoding(encoding));
   const WindowLayout& layout = windows.layout();

@@ -27,7 +27,7 @@ struct NormalizerStats {
   std::vector<float> obs_mean, obs_std;        // [ds]
   std::vector<float> action_mean, action_std;  // [da]
   float reward_mean = 0, reward_std = 0;
-  float terminal_mean = 0, terminal_std = 0;   // used by the transition direction
+  float terminal_mean = 0, terminal_std = 0;  // used by the transition direction
   // Increments Δ (window_encoding.h) of the training windows, [ds]; empty under `absolute`.
   std::vector<float> delta_mean, delta_std;
 };

@@ -9,9 +9,9 @@
 namespace rtdiff {
 
 struct LossRecord {
-  int64_t step = 0;   // last step of the interval
-  double loss = 0;    // mean training loss over the interval
-  double lr = 0;      // learning rate at that step
+  int64_t step = 0;  // last step of the interval
+  double loss = 0;   // mean training loss over the interval
+  double lr = 0;     // learning rate at that step
 };
 
 struct TrainSummary {

@@ -32,8 +32,7 @@ int64_t WindowLayout::sample_dim() const {
 }
 
 absl::StatusOr<TrajectoryWindows> TrajectoryWindows::Create(const Dataset& dataset,
-                                                            Direction direction,
-                                                            int64_t horizon) {
+                                                            Direction direction, int64_t horizon) {
   WindowLayout layout{direction, dataset.obs_dim(), dataset.action_dim(), horizon};
   if (direction == Direction::kTransition) {
     if (horizon != 0) {

@@ -67,12 +67,13 @@ class TrajectoryWindows {
   int64_t AnchorRow(int64_t index) const { return anchors_[static_cast<size_t>(index)]; }
 
  private:
-  TrajectoryWindows(const Dataset& dataset, WindowLayout layout) : data_(&dataset), layout_(layout) {}
+  TrajectoryWindows(const Dataset& dataset, WindowLayout layout)
+      : data_(&dataset), layout_(layout) {}
   void FillColumn(int64_t row, float* column) const;
 
   const Dataset* data_;
   WindowLayout layout_;
-  std::vector<int64_t> anchors_;  // reverse: last row; forward: first row; transition: row t
+  std::vector<int64_t> anchors_;    // reverse: last row; forward: first row; transition: row t
   std::vector<int64_t> next_rows_;  // transition only: t + 1, or -1 to use next_observations
   int64_t episodes_used_ = 0;
   int64_t episodes_skipped_ = 0;

@@ -79,7 +79,6 @@ int CompactAssignment(int clusters, std::vector<int>* assignment) {
   return kept;
 }
 
-
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
@@ -341,7 +340,7 @@ absl::StatusOr<std::unique_ptr<OodDetector>> OodDetector::Deserialize(const std:
   RTDIFF_ASSIGN_OR_RETURN(const int64_t file_obs_dim, r.Int("obs_dim", 1, kMaxDim));
   if (file_obs_dim != obs_dim) {
     return r.FieldError("obs_dim", absl::StrCat("the detector scores states of dim ", file_obs_dim,
-                                           ", expected ", obs_dim));
+                                                ", expected ", obs_dim));
   }
   RTDIFF_ASSIGN_OR_RETURN(const std::string kind, r.String("feature_kind"));
   RTDIFF_ASSIGN_OR_RETURN(const int64_t dim, r.Int("feature_dim", 1, kMaxDim));
@@ -358,21 +357,24 @@ absl::StatusOr<std::unique_ptr<OodDetector>> OodDetector::Deserialize(const std:
       std::unique_ptr<StateFeatureMap> features,
       DeserializeStateFeatureMap(feature_bytes, absl::StrCat(source, ": feature_map")));
   if (features->kind() != kind) {
-    return r.FieldError("feature_kind",
-                   absl::StrCat("'", kind, "' but the feature map is '", features->kind(), "'"));
+    return r.FieldError("feature_kind", absl::StrCat("'", kind, "' but the feature map is '",
+                                                     features->kind(), "'"));
   }
   if (features->obs_dim() != obs_dim || features->feature_dim() != dim) {
-    return r.FieldError("feature_dim",
-                   absl::StrCat(dim, " (obs_dim ", obs_dim, ") but the feature map has ",
-                                features->feature_dim(), " (obs_dim ", features->obs_dim(), ")"));
+    return r.FieldError(
+        "feature_dim",
+        absl::StrCat(dim, " (obs_dim ", obs_dim, ") but the feature map has ",
+                     features->feature_dim(), " (obs_dim ", features->obs_dim(), ")"));
   }
 
   // The covariances alone are k·dim² numbers: refuse sizes no real file has before allocating.
   if (k * dim * dim > (int64_t{1} << 28)) {
-    return r.FieldError("clusters", absl::StrCat(k, " clusters of dim ", dim, " is implausibly large"));
+    return r.FieldError("clusters",
+                        absl::StrCat(k, " clusters of dim ", dim, " is implausibly large"));
   }
   RTDIFF_ASSIGN_OR_RETURN(const std::vector<double> sizes, r.Numbers<double>("cluster_size", k));
-  RTDIFF_ASSIGN_OR_RETURN(const std::vector<double> means, r.Numbers<double>("cluster_mean", k * dim));
+  RTDIFF_ASSIGN_OR_RETURN(const std::vector<double> means,
+                          r.Numbers<double>("cluster_mean", k * dim));
   RTDIFF_ASSIGN_OR_RETURN(const std::vector<double> covariances,
                           r.Numbers<double>("cluster_covariance", k * dim * dim));
   std::vector<int64_t> cluster_sizes;

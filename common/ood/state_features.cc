@@ -257,12 +257,9 @@ absl::StatusOr<std::unique_ptr<StateFeatureMap>> DeserializeStateFeatureMap(
   }
   constexpr int64_t kMaxDim = 1 << 20;
   RTDIFF_ASSIGN_OR_RETURN(p.obs_dim, r.Int("obs_dim", 1, kMaxDim));
-  RTDIFF_ASSIGN_OR_RETURN(const int64_t feature_dim,
-                          r.Int("feature_dim", 1, kMaxDim));
-  RTDIFF_ASSIGN_OR_RETURN(p.input_mean,
-                          r.Numbers<float>("input_mean", p.obs_dim));
-  RTDIFF_ASSIGN_OR_RETURN(p.input_scale,
-                          r.Numbers<float>("input_scale", p.obs_dim));
+  RTDIFF_ASSIGN_OR_RETURN(const int64_t feature_dim, r.Int("feature_dim", 1, kMaxDim));
+  RTDIFF_ASSIGN_OR_RETURN(p.input_mean, r.Numbers<float>("input_mean", p.obs_dim));
+  RTDIFF_ASSIGN_OR_RETURN(p.input_scale, r.Numbers<float>("input_scale", p.obs_dim));
   for (float s : p.input_scale) {
     if (!(s > 0)) return r.FieldError("input_scale", "a scale is not positive");
   }
@@ -280,10 +277,9 @@ absl::StatusOr<std::unique_ptr<StateFeatureMap>> DeserializeStateFeatureMap(
     RTDIFF_ASSIGN_OR_RETURN(layer.out, lr.Int("out", 1, kMaxDim));
     if (layer.in != width) {
       return lr.FieldError("in", absl::StrCat("is ", layer.in, ", expected ", width,
-                                                " (the previous layer's output)"));
+                                              " (the previous layer's output)"));
     }
-    RTDIFF_ASSIGN_OR_RETURN(layer.weight,
-                            lr.Numbers<float>("weight", layer.in * layer.out));
+    RTDIFF_ASSIGN_OR_RETURN(layer.weight, lr.Numbers<float>("weight", layer.in * layer.out));
     RTDIFF_ASSIGN_OR_RETURN(layer.bias, lr.Numbers<float>("bias", layer.out));
     width = layer.out;
     p.layers.push_back(std::move(layer));
@@ -298,12 +294,10 @@ absl::StatusOr<std::unique_ptr<StateFeatureMap>> DeserializeStateFeatureMap(
       (p.layers.empty() ? 0 : width) + (p.include_whitened_state ? p.obs_dim : 0);
   if (feature_dim != expected_dim) {
     return r.FieldError("feature_dim",
-                   absl::StrCat(feature_dim, ", but the layers give ", expected_dim));
+                        absl::StrCat(feature_dim, ", but the layers give ", expected_dim));
   }
-  RTDIFF_ASSIGN_OR_RETURN(p.feature_mean,
-                          r.Numbers<double>("feature_mean", feature_dim));
-  RTDIFF_ASSIGN_OR_RETURN(p.feature_scale,
-                          r.Numbers<double>("feature_scale", feature_dim));
+  RTDIFF_ASSIGN_OR_RETURN(p.feature_mean, r.Numbers<double>("feature_mean", feature_dim));
+  RTDIFF_ASSIGN_OR_RETURN(p.feature_scale, r.Numbers<double>("feature_scale", feature_dim));
   for (double s : p.feature_scale) {
     if (!(s > 0)) return r.FieldError("feature_scale", "a scale is not positive");
   }

@@ -40,7 +40,7 @@ inline constexpr char kRawFeatures[] = "raw";
 
 struct StateFeatureOptions {
   std::string kind = kRawFeatures;  // "raw" | "contrastive"
-  uint64_t seed = 0;                        // encoder weights and batches (contrastive only)
+  uint64_t seed = 0;                // encoder weights and batches (contrastive only)
   // Contrastive encoder (ignored for "raw"); see contrastive_encoder.h for each one's rule.
   int encoder_steps = 1500;           // optimiser steps
   int64_t encoder_batch = 512;        // anchors per step

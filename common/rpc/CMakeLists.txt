@@ -1,5 +1,5 @@
 # Engine ↔ wire conversions and the absl ↔ gRPC status edge, shared by the coordinator, the
 # workers and the client library. Torch-free.
 rtdiff_cc_library(NAME rtdiff_wire
-  SRCS wire_format.cc
+  SRCS wire_format.cc job_assignment.cc
   PUBLIC_DEPS rtdiff::proto rtdiff::data rtdiff::synthesis_options gRPC::grpc++ absl::status)

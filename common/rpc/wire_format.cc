@@ -37,8 +37,10 @@ std::vector<v1::TransitionBatch> ToWireBatches(const TransitionBatch& batch, int
     w.set_rows(rows);
     w.set_obs_dim(ds);
     w.set_action_dim(da);
-    w.mutable_observations()->Add(batch.observations.row(begin), batch.observations.row(begin) + rows * ds);
-    if (da > 0) w.mutable_actions()->Add(batch.actions.row(begin), batch.actions.row(begin) + rows * da);
+    w.mutable_observations()->Add(batch.observations.row(begin),
+                                  batch.observations.row(begin) + rows * ds);
+    if (da > 0)
+      w.mutable_actions()->Add(batch.actions.row(begin), batch.actions.row(begin) + rows * da);
     w.mutable_rewards()->Add(batch.rewards.begin() + begin, batch.rewards.begin() + end);
     w.mutable_next_observations()->Add(batch.next_observations.row(begin),
                                        batch.next_observations.row(begin) + rows * ds);
@@ -72,23 +74,26 @@ absl::Status AppendWireBatch(const v1::TransitionBatch& w, int64_t stream_offset
     *batch = TransitionBatch::Empty(ds, da);
   }
   auto bad = [&](const char* field, int64_t got, int64_t want) {
-    return absl::InvalidArgumentError(absl::StrCat("TransitionBatch.", field, " has ", got,
-                                                   " values, expected ", want));
+    return absl::InvalidArgumentError(
+        absl::StrCat("TransitionBatch.", field, " has ", got, " values, expected ", want));
   };
   if (rows < 0) return absl::InvalidArgumentError("TransitionBatch.rows is negative");
   if (ds != batch->observations.cols || da != batch->actions.cols) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "TransitionBatch dims (", ds, ", ", da, ") disagree with the stream's (",
-        batch->observations.cols, ", ", batch->actions.cols, ")"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("TransitionBatch dims (", ds, ", ", da, ") disagree with the stream's (",
+                     batch->observations.cols, ", ", batch->actions.cols, ")"));
   }
-  if (w.observations_size() != rows * ds) return bad("observations", w.observations_size(), rows * ds);
+  if (w.observations_size() != rows * ds)
+    return bad("observations", w.observations_size(), rows * ds);
   if (w.actions_size() != rows * da) return bad("actions", w.actions_size(), rows * da);
   if (w.rewards_size() != rows) return bad("rewards", w.rewards_size(), rows);
   if (w.next_observations_size() != rows * ds) {
     return bad("next_observations", w.next_observations_size(), rows * ds);
   }
-  if (static_cast<int64_t>(w.terminals().size()) != rows) return bad("terminals", w.terminals().size(), rows);
-  if (static_cast<int64_t>(w.timeouts().size()) != rows) return bad("timeouts", w.timeouts().size(), rows);
+  if (static_cast<int64_t>(w.terminals().size()) != rows)
+    return bad("terminals", w.terminals().size(), rows);
+  if (static_cast<int64_t>(w.timeouts().size()) != rows)
+    return bad("timeouts", w.timeouts().size(), rows);
   const int64_t expected_first = stream_offset + batch->size();
   if (w.first_transition() != expected_first) {
     return absl::InvalidArgumentError(absl::StrCat("TransitionBatch.first_transition is ",

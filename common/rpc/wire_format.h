@@ -13,8 +13,8 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "common/synthesis/synthesis_options.h"
 #include "common/data/transition_batch.h"
+#include "common/synthesis/synthesis_options.h"
 #include "rtdiff/v1/synthesis.pb.h"
 
 namespace rtdiff {

@@ -30,7 +30,8 @@ class ChildProcess {
   // Reads lines until one starts with `prefix` (returned) or `timeout` passes ("").
   std::string ReadLineStartingWith(const std::string& prefix, std::chrono::milliseconds timeout);
 
-  // The exit code, waiting up to `timeout`; -1 while it still runs, 128 + n when killed by signal n.
+  // The exit code, waiting up to `timeout`; -1 while it still runs, 128 + n when killed by signal
+  // n.
   int Wait(std::chrono::milliseconds timeout);
   void Signal(int sig);
   pid_t pid() const { return pid_; }

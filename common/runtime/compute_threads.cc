@@ -1,10 +1,9 @@
 #include "common/runtime/compute_threads.h"
 
+#include <ATen/Parallel.h>
 #include <dlfcn.h>
 #include <limits.h>
 #include <stdlib.h>
-
-#include <ATen/Parallel.h>
 
 #include <algorithm>
 #include <atomic>

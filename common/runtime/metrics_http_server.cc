@@ -9,13 +9,13 @@
 
 #include <cerrno>
 #include <chrono>
-#include <vector>
 #include <cstring>
+#include <vector>
 
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
-#include "absl/strings/str_split.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
 #include "common/base/host_port.h"
 
 namespace rtdiff {

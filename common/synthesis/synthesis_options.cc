@@ -17,9 +17,8 @@ std::string RewardSourceName(RewardSource source) {
 
 absl::Status ValidateSynthesisOptions(const SynthesisOptions& o) {
   if (o.sampling_steps < 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("steps must be >= 1 (or 0 for the checkpoint's default), got ",
-                     o.sampling_steps));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "steps must be >= 1 (or 0 for the checkpoint's default), got ", o.sampling_steps));
   }
   if (!(o.dis_m > 0)) {
     return absl::InvalidArgumentError(absl::StrCat("dis_m must be > 0, got ", o.dis_m));
@@ -37,8 +36,9 @@ absl::Status ValidateSynthesisOptions(const SynthesisOptions& o) {
 
 absl::Status OodDetectorMissingError(const std::string& subject) {
   return absl::FailedPreconditionError(
-      absl::StrCat(subject, " has no OOD detector (ood_detector.bin), but option `ood_truncation` "
-                            "is on: retrain with a detector, or turn `ood_truncation` off"));
+      absl::StrCat(subject,
+                   " has no OOD detector (ood_detector.bin), but option `ood_truncation` "
+                   "is on: retrain with a detector, or turn `ood_truncation` off"));
 }
 
 int64_t JobInitialStateRow(int64_t job_index, int64_t states_per_job, int64_t i, int64_t rows) {

@@ -23,12 +23,12 @@ enum class RewardSource {
 std::string RewardSourceName(RewardSource source);
 
 struct SynthesisOptions {
-  int64_t sampling_steps = 0;     // Heun steps; 0 = the checkpoint's default (128)
-  bool ood_truncation = true;     // cut trajectories where they leave the data
-  double dis_m = 1.5;             // the cut threshold on d(s)
-  bool noise_control = true;      // spread the n noises of each s0 apart (initial and churn)
-  int64_t noises_per_state = 8;   // n
-  int64_t states_per_job = 32;    // K: a job samples K·n windows in one batch
+  int64_t sampling_steps = 0;    // Heun steps; 0 = the checkpoint's default (128)
+  bool ood_truncation = true;    // cut trajectories where they leave the data
+  double dis_m = 1.5;            // the cut threshold on d(s)
+  bool noise_control = true;     // spread the n noises of each s0 apart (initial and churn)
+  int64_t noises_per_state = 8;  // n
+  int64_t states_per_job = 32;   // K: a job samples K·n windows in one batch
   RewardSource rewards = RewardSource::kModel;
 };
 

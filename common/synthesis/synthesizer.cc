@@ -5,10 +5,10 @@
 #include <filesystem>
 
 #include "absl/strings/str_cat.h"
-#include "common/ood/length_control.h"
-#include "common/diffusion/noise_control.h"
 #include "common/base/rng.h"
 #include "common/base/status_macros.h"
+#include "common/diffusion/noise_control.h"
+#include "common/ood/length_control.h"
 
 namespace rtdiff {
 namespace {
@@ -44,9 +44,9 @@ absl::StatusOr<std::unique_ptr<Synthesizer>> Synthesizer::Create(
       return absl::FailedPreconditionError("the checkpoint's state pool is empty");
     }
     if (pool->states.cols != layout.obs_dim) {
-      return absl::FailedPreconditionError(
-          absl::StrCat("state pool has ", pool->states.cols, " columns, the model's obs_dim is ",
-                       layout.obs_dim));
+      return absl::FailedPreconditionError(absl::StrCat("state pool has ", pool->states.cols,
+                                                        " columns, the model's obs_dim is ",
+                                                        layout.obs_dim));
     }
   }
   std::optional<EnvReward> env_reward;
@@ -58,9 +58,8 @@ absl::StatusOr<std::unique_ptr<Synthesizer>> Synthesizer::Create(
     }
     env_reward = *std::move(reward);
   }
-  return std::unique_ptr<Synthesizer>(new Synthesizer(std::move(model), std::move(detector),
-                                                      std::move(pool), options,
-                                                      std::move(env_reward)));
+  return std::unique_ptr<Synthesizer>(new Synthesizer(
+      std::move(model), std::move(detector), std::move(pool), options, std::move(env_reward)));
 }
 
 uint64_t Synthesizer::JobSeed(uint64_t request_seed, int64_t job_index) {
@@ -92,15 +91,16 @@ absl::StatusOr<TransitionBatch> Synthesizer::RunJobFromStates(
   const int64_t ds = layout.obs_dim, da = layout.action_dim, width = layout.column_width();
   const int64_t k = states.rows, n = options_.noises_per_state, rows = k * n;
   if (states.cols != ds || static_cast<int64_t>(terminal.size()) != k || k == 0) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "initial states must be [K, ", ds, "] with K > 0 terminal flags, got [", states.rows,
-        ", ", states.cols, "] and ", terminal.size(), " flags"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("initial states must be [K, ", ds, "] with K > 0 terminal flags, got [",
+                     states.rows, ", ", states.cols, "] and ", terminal.size(), " flags"));
   }
   // Conditions: each state repeated n times (row = state·n + noise).
   const bool conditional = layout.cond_dim() > 0;
   FloatMatrix conditions(rows, layout.cond_dim());
   if (conditional) {
-    for (int64_t r = 0; r < rows; ++r) std::memcpy(conditions.row(r), states.row(r / n), sizeof(float) * ds);
+    for (int64_t r = 0; r < rows; ++r)
+      std::memcpy(conditions.row(r), states.row(r / n), sizeof(float) * ds);
   }
   FloatMatrix noise = model_->DrawInitialNoise(rows, job_seed);
   if (options_.noise_control) {
@@ -210,8 +210,7 @@ void Synthesizer::LabelEnvRewards(TransitionBatch& batch) const {
 
 absl::StatusOr<TransitionBatch> Synthesizer::Synthesize(
     int64_t num_transitions, uint64_t request_seed,
-    const std::function<void(int64_t, int64_t)>& progress,
-    const std::atomic<bool>* cancel) const {
+    const std::function<void(int64_t, int64_t)>& progress, const std::atomic<bool>* cancel) const {
   if (num_transitions <= 0) {
     return absl::InvalidArgumentError(
         absl::StrCat("num_transitions must be > 0, got ", num_transitions));
@@ -223,9 +222,10 @@ absl::StatusOr<TransitionBatch> Synthesizer::Synthesize(
     RTDIFF_ASSIGN_OR_RETURN(TransitionBatch batch, RunJob(request_seed, job, cancel));
     barren = batch.size() == 0 ? barren + 1 : 0;
     if (barren >= kMaxBarrenJobs) {
-      return absl::FailedPreconditionError(absl::StrCat(
-          kMaxBarrenJobs, " consecutive jobs produced no transition: every trajectory was cut at "
-          "its first step (is dis_m too small, or the model untrained?)"));
+      return absl::FailedPreconditionError(
+          absl::StrCat(kMaxBarrenJobs,
+                       " consecutive jobs produced no transition: every trajectory was cut at "
+                       "its first step (is dis_m too small, or the model untrained?)"));
     }
     out.Append(batch, num_transitions - out.size());
     if (progress) progress(out.size(), num_transitions);
@@ -252,9 +252,8 @@ absl::StatusOr<std::shared_ptr<const OodDetector>> LoadOodDetector(const Checkpo
 }
 
 absl::StatusOr<std::unique_ptr<Synthesizer>> MakeSynthesizer(Checkpoint checkpoint,
-                                                              const SynthesisOptions& options) {
-  RTDIFF_ASSIGN_OR_RETURN(std::shared_ptr<const OodDetector> detector,
-                          LoadOodDetector(checkpoint));
+                                                             const SynthesisOptions& options) {
+  RTDIFF_ASSIGN_OR_RETURN(std::shared_ptr<const OodDetector> detector, LoadOodDetector(checkpoint));
   if (detector == nullptr && options.ood_truncation) {
     return OodDetectorMissingError(absl::StrCat("checkpoint ", checkpoint.dir));
   }

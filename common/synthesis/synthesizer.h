@@ -32,11 +32,11 @@
 #include "absl/status/statusor.h"
 #include "common/checkpoint/checkpoint.h"
 #include "common/data/dataset.h"
+#include "common/data/transition_batch.h"
 #include "common/diffusion/diffusion_model.h"
 #include "common/env/env_reward.h"
-#include "common/synthesis/synthesis_options.h"
-#include "common/data/transition_batch.h"
 #include "common/ood/ood_detector.h"
+#include "common/synthesis/synthesis_options.h"
 
 namespace rtdiff {
 
@@ -69,15 +69,17 @@ class Synthesizer {
   // FAILED_PRECONDITION when 100 consecutive jobs yield nothing (every trajectory cut at once).
   [[nodiscard]] absl::StatusOr<TransitionBatch> Synthesize(
       int64_t num_transitions, uint64_t request_seed,
-      const std::function<void(int64_t, int64_t)>& progress,
-      const std::atomic<bool>* cancel) const;
+      const std::function<void(int64_t, int64_t)>& progress, const std::atomic<bool>* cancel) const;
 
  private:
   Synthesizer(std::shared_ptr<const DiffusionModel> model,
               std::shared_ptr<const OodDetector> detector, std::shared_ptr<const StatePool> pool,
               const SynthesisOptions& options, std::optional<EnvReward> env_reward)
-      : model_(std::move(model)), detector_(std::move(detector)), pool_(std::move(pool)),
-        options_(options), env_reward_(std::move(env_reward)) {}
+      : model_(std::move(model)),
+        detector_(std::move(detector)),
+        pool_(std::move(pool)),
+        options_(options),
+        env_reward_(std::move(env_reward)) {}
 
   // With options_.rewards == kEnv, replaces every reward by the environment's reward of its s.
   void LabelEnvRewards(TransitionBatch& batch) const;

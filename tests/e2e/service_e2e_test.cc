@@ -8,9 +8,8 @@
 //   maze  width 64, depth 1, 300 steps, with its real OOD detector: fast jobs.
 //   slow  width 1024, depth 6, 2 steps (untrained, so used with --no-ood): each sampling step of
 //         a 256-row job costs ~30 ms, so jobs run long enough to be killed or cancelled mid-way.
-#include <signal.h>
-
 #include <gtest/gtest.h>
+#include <signal.h>
 
 #include <atomic>
 #include <chrono>
@@ -93,8 +92,8 @@ void ExpectSameTransitions(const TransitionBatch& got, const TransitionBatch& wa
 class ServiceE2eTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    root_ = new std::string((fs::path(::testing::TempDir()) /
-                             absl::StrCat("rtdiff_e2e_", ::getpid())).string());
+    root_ = new std::string(
+        (fs::path(::testing::TempDir()) / absl::StrCat("rtdiff_e2e_", ::getpid())).string());
     fs::remove_all(*root_);
     fs::create_directories(*root_);
     const std::string data = Path("umaze.hdf5");
@@ -139,7 +138,8 @@ class ServiceE2eTest : public ::testing::Test {
                                  "--metrics-listen", "127.0.0.1:0", "--heartbeat-ms", "500"},
         log);
     std::smatch m;
-    const std::string listening = coordinator_->ReadLineStartingWith("rtdiff-coordinator listening", seconds(30));
+    const std::string listening =
+        coordinator_->ReadLineStartingWith("rtdiff-coordinator listening", seconds(30));
     ASSERT_TRUE(std::regex_search(listening, m, std::regex(R"(127\.0\.0\.1:(\d+))")))
         << "no listening line; stderr: " << coordinator_->Stderr();
     port_ = std::stoi(m[1].str());
@@ -191,13 +191,14 @@ class ServiceE2eTest : public ::testing::Test {
     return WaitFor([&] { return MetricValue(CoordinatorMetrics(), sample) == value; });
   }
 
-  // `rtdiff synthesize` with `common` flags, locally or through the coordinator; the file read back.
-  TransitionBatch SynthesizeWithCli(const std::string& model, const std::vector<std::string>& common,
-                                    bool remote) {
+  // `rtdiff synthesize` with `common` flags, locally or through the coordinator; the file read
+  // back.
+  TransitionBatch SynthesizeWithCli(const std::string& model,
+                                    const std::vector<std::string>& common, bool remote) {
     const std::string out = Path(absl::StrCat("synth-", ++processes_, ".hdf5"));
-    std::vector<std::string> args{"synthesize", "--model",
-                                  remote ? model : Path("repo/" + model + "/1"), "--out", out,
-                                  "--threads", "1"};
+    std::vector<std::string> args{
+        "synthesize", "--model", remote ? model : Path("repo/" + model + "/1"), "--out", out,
+        "--threads",  "1"};
     if (remote) args.insert(args.end(), {"--server", target_});
     args.insert(args.end(), common.begin(), common.end());
     const std::string log = out + ".log";
@@ -236,8 +237,14 @@ TEST_F(ServiceE2eTest, RemoteFilesAreBitIdenticalToLocalWithOneOrTwoWorkers) {
   // N = 5 is less than one trajectory; 1500 needs several jobs of at most 2 states × 8 noises ×
   // 32 transitions, cut by the detector, the last job cut to reach exactly N.
   for (int64_t n : {5, 1500}) {
-    const std::vector<std::string> flags{"--num-transitions", std::to_string(n), "--seed", "7",
-                                         "--steps", "8", "--states-per-job", "2"};
+    const std::vector<std::string> flags{"--num-transitions",
+                                         std::to_string(n),
+                                         "--seed",
+                                         "7",
+                                         "--steps",
+                                         "8",
+                                         "--states-per-job",
+                                         "2"};
     const TransitionBatch local = SynthesizeWithCli("maze", flags, /*remote=*/false);
     ASSERT_EQ(local.size(), n);
     const TransitionBatch one = SynthesizeWithCli("maze", flags, /*remote=*/true);
@@ -250,11 +257,10 @@ TEST_F(ServiceE2eTest, RemoteFilesAreBitIdenticalToLocalWithOneOrTwoWorkers) {
     }
   }
   StartWorker();
-  ASSERT_TRUE(WaitFor([&] {
-    return MetricValue(CoordinatorMetrics(), "rtdiff_workers_connected") == 2;
-  }));
-  const std::vector<std::string> flags{"--num-transitions", "1500", "--seed", "7", "--steps", "8",
-                                       "--states-per-job", "2"};
+  ASSERT_TRUE(
+      WaitFor([&] { return MetricValue(CoordinatorMetrics(), "rtdiff_workers_connected") == 2; }));
+  const std::vector<std::string> flags{"--num-transitions", "1500", "--seed",           "7",
+                                       "--steps",           "8",    "--states-per-job", "2"};
   ExpectSameTransitions(SynthesizeWithCli("maze", flags, true),
                         SynthesizeWithCli("maze", flags, false), "two workers");
   // --rewards env travels in the request and the workers label rewards as local mode does.
@@ -297,11 +303,11 @@ TEST_F(ServiceE2eTest, KillNineOfAWorkerMidRequestStillGivesTheLocalOutput) {
   EXPECT_EQ(summary->transitions, request.num_transitions);
   EXPECT_EQ(summary->jobs, 6);
   EXPECT_GE(summary->jobs_retried, 1) << "the killed worker held a job";
-  const TransitionBatch local = SynthesizeWithCli(
-      "slow",
-      {"--num-transitions", std::to_string(request.num_transitions), "--seed", "11", "--steps",
-       "24", "--states-per-job", "16", "--no-ood"},
-      /*remote=*/false);
+  const TransitionBatch local =
+      SynthesizeWithCli("slow",
+                        {"--num-transitions", std::to_string(request.num_transitions), "--seed",
+                         "11", "--steps", "24", "--states-per-job", "16", "--no-ood"},
+                        /*remote=*/false);
   // The stream's trajectory records count from the stream start, as the file's do.
   ExpectSameTransitions(got, local, "after kill -9");
   EXPECT_EQ(MetricValue(CoordinatorMetrics(), "rtdiff_workers_connected"), 1);
@@ -357,7 +363,8 @@ TEST_F(ServiceE2eTest, BadRequestsGetTheirStatusAndOthersCarryOn) {
   StartWorker();
   ASSERT_TRUE(WaitFor([&] { return HealthStatus(target_, kService) == kServing; }));
 
-  auto expect = [&](const RemoteSynthesisRequest& r, absl::StatusCode code, const std::string& text) {
+  auto expect = [&](const RemoteSynthesisRequest& r, absl::StatusCode code,
+                    const std::string& text) {
     const absl::Status s = client_->SynthesizeAll(r, seconds(30)).status();
     EXPECT_EQ(s.code(), code) << s;
     EXPECT_NE(s.message().find(text), std::string::npos) << s;
@@ -425,10 +432,11 @@ TEST_F(ServiceE2eTest, ASlowReaderKeepsCoordinatorMemoryBounded) {
   EXPECT_EQ(received, r.num_transitions);
   ASSERT_GT(baseline, 0);
   const double grown_mb = static_cast<double>(peak - baseline) / (1 << 20);
-  std::printf("[slow reader] coordinator RSS %.1f MB, +%.1f MB while the reader paused; request "
-              "%.1f MB of transitions\n",
-              static_cast<double>(baseline) / (1 << 20), grown_mb,
-              static_cast<double>(r.num_transitions) * 11 * 4 / (1 << 20));
+  std::printf(
+      "[slow reader] coordinator RSS %.1f MB, +%.1f MB while the reader paused; request "
+      "%.1f MB of transitions\n",
+      static_cast<double>(baseline) / (1 << 20), grown_mb,
+      static_cast<double>(r.num_transitions) * 11 * 4 / (1 << 20));
   EXPECT_LT(grown_mb, 24.0);
 }
 
@@ -509,9 +517,8 @@ TEST_F(ServiceE2eTest, AWorkerReconnectsWhenTheCoordinatorRestartsOnItsAddress) 
   Worker& w = StartWorker();
   coordinator_->Signal(SIGTERM);
   EXPECT_EQ(coordinator_->Wait(seconds(10)), 0) << coordinator_->Stderr();
-  EXPECT_TRUE(WaitFor([&] {
-    return HealthStatus(absl::StrCat("127.0.0.1:", w.health_port), "") == kNotServing;
-  }));
+  EXPECT_TRUE(WaitFor(
+      [&] { return HealthStatus(absl::StrCat("127.0.0.1:", w.health_port), "") == kNotServing; }));
   StartCoordinator(Path("repo"), port);
   EXPECT_NE(w.process->ReadLineStartingWith("rtdiff-worker", seconds(30)).find("registered"),
             std::string::npos);
@@ -537,11 +544,32 @@ TEST_F(ServiceE2eTest, AgentTrainFillsItsSyntheticBufferFromTheStream) {
   StartCoordinator(Path("repo"));
   StartWorker();
   auto train = [&](const std::string& name, std::vector<std::string> extra) {
-    std::vector<std::string> args = {"agent", "train", "--algo", "td3bc", "--data",
-                                     Path("umaze.hdf5"), "--server", target_, "--model", "maze",
-                                     "--num-transitions", "2000", "--synthesis-seed", "3",
-                                     "--steps", "300", "--eval-every", "100", "--eval-episodes",
-                                     "2", "--hidden", "32", "--batch", "64", "--out", Path(name)};
+    std::vector<std::string> args = {"agent",
+                                     "train",
+                                     "--algo",
+                                     "td3bc",
+                                     "--data",
+                                     Path("umaze.hdf5"),
+                                     "--server",
+                                     target_,
+                                     "--model",
+                                     "maze",
+                                     "--num-transitions",
+                                     "2000",
+                                     "--synthesis-seed",
+                                     "3",
+                                     "--steps",
+                                     "300",
+                                     "--eval-every",
+                                     "100",
+                                     "--eval-episodes",
+                                     "2",
+                                     "--hidden",
+                                     "32",
+                                     "--batch",
+                                     "64",
+                                     "--out",
+                                     Path(name)};
     args.insert(args.end(), extra.begin(), extra.end());
     const std::string log = Path(name + ".log");
     EXPECT_EQ(RunCli(args, log, seconds(300)), 0) << Slurp(log);
@@ -558,7 +586,8 @@ TEST_F(ServiceE2eTest, AgentTrainFillsItsSyntheticBufferFromTheStream) {
   EXPECT_EQ(number(all, "synthetic_transitions"), 2000) << all;
   EXPECT_EQ(number(all, "synthetic_per_batch"), 32) << all;
   EXPECT_NE(all.find("\"synthetic\":\"stream " + target_ + " model maze seed 3\""),
-            std::string::npos) << all;
+            std::string::npos)
+      << all;
   EXPECT_TRUE(CoordinatorMetricReaches("rtdiff_requests_total{status=\"OK\"}", 1));
 
   const std::string first_share = train("agent-share", {});
@@ -573,14 +602,15 @@ TEST_F(ServiceE2eTest, AgentTrainFillsItsSyntheticBufferFromTheStream) {
 TEST_F(ServiceE2eTest, BenchServiceRunsItsClusterAndReportsItsFields) {
   auto bench = [&](const std::string& workers) {
     ChildProcess p(kRtdiff,
-                   {"bench", "service", "--workers", workers, "--num-transitions", "300",
-                    "--steps", "2", "--stream-transitions", "300000", "--json"},
+                   {"bench", "service", "--workers", workers, "--num-transitions", "300", "--steps",
+                    "2", "--stream-transitions", "300000", "--json"},
                    Path("bench-" + workers + ".err"));
     std::string last;
     for (std::string line; !(line = p.ReadLine(seconds(300))).empty();) last = line;
     EXPECT_EQ(p.Wait(seconds(30)), 0) << p.Stderr();
-    const std::vector<std::string> keys = {"\"e2e_over_inprocess\":", "\"stream_transitions_per_s\":",
-                                           "\"first_batch_ms\":", "\"workers\":" + workers};
+    const std::vector<std::string> keys = {
+        "\"e2e_over_inprocess\":", "\"stream_transitions_per_s\":", "\"first_batch_ms\":",
+        "\"workers\":" + workers};
     for (const std::string& key : keys) {
       EXPECT_NE(last.find(key), std::string::npos) << key << " in " << last;
     }

@@ -15,9 +15,9 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
-#include "common/rpc/wire_format.h"
-#include "common/checkpoint/checkpoint.h"
 #include "common/base/sha256.h"
+#include "common/checkpoint/checkpoint.h"
+#include "common/rpc/wire_format.h"
 #include "common/synthesis/synthesizer.h"
 #include "rtdiff/v1/synthesis.grpc.pb.h"
 #include "rtdiff/v1/worker.grpc.pb.h"
@@ -45,9 +45,9 @@ std::chrono::system_clock::time_point In(milliseconds d) {
 class FakeWorker {
  public:
   enum class Behavior {
-    kServe,              // runs jobs and returns their results
-    kDieOnFirstJob,      // sends part of its first job's result, then breaks its stream
-    kHoldJobs,           // accepts jobs, never answers
+    kServe,          // runs jobs and returns their results
+    kDieOnFirstJob,  // sends part of its first job's result, then breaks its stream
+    kHoldJobs,       // accepts jobs, never answers
   };
 
   FakeWorker(std::shared_ptr<grpc::Channel> channel, std::string id, Behavior behavior,
@@ -195,8 +195,7 @@ class CoordinatorTest : public ::testing::Test {
 
   FakeWorker& AddWorker(FakeWorker::Behavior behavior, int protocol_version = 1) {
     workers_.push_back(std::make_unique<FakeWorker>(channel_, absl::StrCat("w", workers_.size()),
-                                                    behavior, synthesizer(),
-                                                    protocol_version));
+                                                    behavior, synthesizer(), protocol_version));
     return *workers_.back();
   }
 
@@ -271,8 +270,7 @@ TEST_F(CoordinatorTest, HealthIsServingOnlyWhileAWorkerIsConnected) {
   EXPECT_EQ(HealthStatus(target_, ""), kServing);
   EXPECT_TRUE(coordinator_->serving());
   worker.Stop();  // the last worker leaves
-  EXPECT_TRUE(
-      WaitFor([&] { return HealthStatus(target_, kSynthesisServiceName) == kNotServing; }));
+  EXPECT_TRUE(WaitFor([&] { return HealthStatus(target_, kSynthesisServiceName) == kNotServing; }));
   EXPECT_EQ(HealthStatus(target_, ""), kNotServing);
 }
 
@@ -346,8 +344,7 @@ TEST_F(CoordinatorTest, FetchCheckpointServesEveryFileVerifiably) {
   ASSERT_TRUE(reader->Finish().ok());
   ASSERT_FALSE(order.empty());
   EXPECT_EQ(order[0], "manifest.json");
-  EXPECT_EQ(Sha256Hex(files["manifest.json"].data(), files["manifest.json"].size()),
-            info.digest());
+  EXPECT_EQ(Sha256Hex(files["manifest.json"].data(), files["manifest.json"].size()), info.digest());
   EXPECT_EQ(files.size(), 4u);
   for (const auto& [name, bytes] : files) {
     if (name == "manifest.json") continue;
@@ -430,10 +427,9 @@ TEST_F(CoordinatorTest, StreamEqualsLocalSynthesisEvenWhenAWorkerDiesMidJob) {
   ASSERT_EQ(got.trajectories.size(), local->trajectories.size());
   for (size_t i = 0; i < got.trajectories.size(); ++i) {
     const TrajectoryRecord &a = got.trajectories[i], &b = local->trajectories[i];
-    EXPECT_EQ(std::tie(a.job, a.job_seed, a.state_index, a.noise_index, a.length,
-                       a.first_transition),
-              std::tie(b.job, b.job_seed, b.state_index, b.noise_index, b.length,
-                       b.first_transition))
+    EXPECT_EQ(
+        std::tie(a.job, a.job_seed, a.state_index, a.noise_index, a.length, a.first_transition),
+        std::tie(b.job, b.job_seed, b.state_index, b.noise_index, b.length, b.first_transition))
         << "trajectory " << i;
   }
   ASSERT_TRUE(stream.summary.has_value());
@@ -447,8 +443,8 @@ TEST_F(CoordinatorTest, StreamEqualsLocalSynthesisEvenWhenAWorkerDiesMidJob) {
   // The request is counted when the coordinator's side of the call is done, a moment after the
   // client saw its end.
   EXPECT_TRUE(WaitFor([&] {
-    return coordinator_->MetricsText()
-               .find("rtdiff_requests_total{status=\"OK\"} 1") != std::string::npos;
+    return coordinator_->MetricsText().find("rtdiff_requests_total{status=\"OK\"} 1") !=
+           std::string::npos;
   })) << metrics;
   EXPECT_NE(metrics.find("rtdiff_transitions_total 50"), std::string::npos) << metrics;
   EXPECT_NE(metrics.find("rtdiff_workers_connected 1"), std::string::npos) << metrics;
@@ -480,11 +476,10 @@ TEST_F(CoordinatorTest, ClientCancelAndDeadlineCancelTheJobsOnTheWorker) {
   EXPECT_TRUE(WaitFor([&] { return worker.cancel_received(second_job); })) << second_job;
   EXPECT_NE(second_job, first_job);
   EXPECT_TRUE(WaitFor([&] {
-    return coordinator_->MetricsText()
-               .find("rtdiff_requests_total{status=\"DEADLINE_EXCEEDED\"} 1") != std::string::npos;
+    return coordinator_->MetricsText().find(
+               "rtdiff_requests_total{status=\"DEADLINE_EXCEEDED\"} 1") != std::string::npos;
   }));
-  EXPECT_NE(coordinator_->MetricsText()
-                .find("rtdiff_requests_total{status=\"CANCELLED\"} 1"),
+  EXPECT_NE(coordinator_->MetricsText().find("rtdiff_requests_total{status=\"CANCELLED\"} 1"),
             std::string::npos);
 }
 

@@ -7,8 +7,8 @@
 #include <random>
 
 #include "absl/strings/str_cat.h"
-#include "common/rpc/wire_format.h"
 #include "common/base/rng.h"
+#include "common/rpc/wire_format.h"
 
 namespace rtdiff::server {
 namespace {
@@ -59,8 +59,8 @@ class CountingObserver : public RequestObserver {
 TransitionBatch JobOutput(int64_t job, const std::vector<int64_t>& lengths, float salt = 0) {
   TransitionBatch b = TransitionBatch::Empty(kObs, kAct);
   for (size_t t = 0; t < lengths.size(); ++t) {
-    b.trajectories.push_back({job, 0, static_cast<int64_t>(t), 0, lengths[t], b.size(),
-                              t % 2 == 0 ? -1.0f : 2.5f});
+    b.trajectories.push_back(
+        {job, 0, static_cast<int64_t>(t), 0, lengths[t], b.size(), t % 2 == 0 ? -1.0f : 2.5f});
     for (int64_t i = 0; i < lengths[t]; ++i) {
       const float v = static_cast<float>(job * 1000 + b.size()) + salt;
       for (FloatMatrix* m : {&b.observations, &b.actions, &b.next_observations}) {
@@ -100,10 +100,17 @@ Drained Drain(JobScheduler& scheduler, const std::string& id) {
   for (;;) {
     RequestOutput out = scheduler.TakeOutput(id);
     switch (out.kind) {
-      case RequestOutput::Kind::kNothing: return d;
-      case RequestOutput::Kind::kBatch: d.batches.push_back(std::move(out)); break;
-      case RequestOutput::Kind::kSummary: d.summary = out.summary; break;
-      case RequestOutput::Kind::kError: d.error = out.status; return d;
+      case RequestOutput::Kind::kNothing:
+        return d;
+      case RequestOutput::Kind::kBatch:
+        d.batches.push_back(std::move(out));
+        break;
+      case RequestOutput::Kind::kSummary:
+        d.summary = out.summary;
+        break;
+      case RequestOutput::Kind::kError:
+        d.error = out.status;
+        return d;
     }
   }
 }
@@ -512,11 +519,10 @@ TEST_F(JobSchedulerTest, MetricsCountJobsRetriesAndTransitions) {
   Complete(*s, 2, "r-1/0/2", JobOutput(0, kTen));
   Drain(*s, id);
   const std::string text = metrics_.Scrape();
-  for (const char* line :
-       {"rtdiff_jobs_total{status=\"completed\"} 1", "rtdiff_jobs_total{status=\"lost\"} 1",
-        "rtdiff_jobs_retried_total 1", "rtdiff_transitions_total 10",
-        "rtdiff_sampler_steps_total 7", "rtdiff_queue_depth 0",
-        "rtdiff_trajectory_length_count 5"}) {
+  for (const char* line : {"rtdiff_jobs_total{status=\"completed\"} 1",
+                           "rtdiff_jobs_total{status=\"lost\"} 1", "rtdiff_jobs_retried_total 1",
+                           "rtdiff_transitions_total 10", "rtdiff_sampler_steps_total 7",
+                           "rtdiff_queue_depth 0", "rtdiff_trajectory_length_count 5"}) {
     EXPECT_NE(text.find(line), std::string::npos) << line << "\n" << text;
   }
 }

@@ -1,15 +1,14 @@
 #include "server/model_repository.h"
 
 #include <gtest/gtest.h>
-
-#include <chrono>
-#include <thread>
 #include <spdlog/sinks/ostream_sink.h>
 #include <spdlog/spdlog.h>
 
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <thread>
 
 #include "absl/synchronization/mutex.h"
 #include "common/base/sha256.h"
@@ -145,8 +144,7 @@ TEST_F(ModelRepositoryTest, InfoDescribesTheCheckpointAndItsDigestIsTheManifestS
   auto by_digest = repo->FindByDigest(info.digest());
   ASSERT_TRUE(by_digest.ok()) << by_digest.status();
   EXPECT_EQ(by_digest->get(), entry->get());
-  EXPECT_EQ(repo->FindByDigest(std::string(64, '0')).status().code(),
-            absl::StatusCode::kNotFound);
+  EXPECT_EQ(repo->FindByDigest(std::string(64, '0')).status().code(), absl::StatusCode::kNotFound);
 }
 
 TEST_F(ModelRepositoryTest, FilesListTheManifestFirstThenEveryListedFileWithItsDigest) {
@@ -166,8 +164,8 @@ TEST_F(ModelRepositoryTest, FilesListTheManifestFirstThenEveryListedFileWithItsD
     EXPECT_EQ(f.bytes, static_cast<int64_t>(fs::file_size(f.path))) << f.name;
     EXPECT_EQ(f.sha256, Sha256OfFile(f.path).value()) << f.name;
   }
-  EXPECT_EQ(names, (std::vector<std::string>{"loss_log.csv", "ood_detector.bin",
-                                             "state_pool.bin", "weights.pt"}));
+  EXPECT_EQ(names, (std::vector<std::string>{"loss_log.csv", "ood_detector.bin", "state_pool.bin",
+                                             "weights.pt"}));
 }
 
 TEST_F(ModelRepositoryTest, IgnoresHiddenDirectoriesAndPicksUpNewVersionsOnRescan) {

@@ -6,8 +6,8 @@
 #include <atomic>
 #include <filesystem>
 
-#include "common/checkpoint/checkpoint.h"
 #include "common/base/rng.h"
+#include "common/checkpoint/checkpoint.h"
 #include "common/synthesis/synthesizer.h"
 
 namespace rtdiff::server::testing {
@@ -46,8 +46,7 @@ std::string MakeTempDir(const std::string& tag) {
   static std::atomic<int> counter{0};
   const std::filesystem::path dir =
       std::filesystem::path(::testing::TempDir()) /
-      ("rtdiff_server_" + tag + "_" + std::to_string(::getpid()) + "_" +
-       std::to_string(counter++));
+      ("rtdiff_server_" + tag + "_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   return dir.string();

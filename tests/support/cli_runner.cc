@@ -8,8 +8,7 @@
 namespace rtdiff::testing {
 
 RunResult RunRtdiff(const std::string& args, const std::string& env) {
-  const std::string command =
-      env + " " + std::string(RTDIFF_CLI_BINARY) + " " + args + " 2>&1";
+  const std::string command = env + " " + std::string(RTDIFF_CLI_BINARY) + " " + args + " 2>&1";
   RunResult result;
   FILE* pipe = popen(command.c_str(), "r");
   if (pipe == nullptr) return result;

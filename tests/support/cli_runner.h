@@ -7,8 +7,8 @@
 namespace rtdiff::testing {
 
 struct RunResult {
-  int exit_code = -1;   // -1 when it did not exit normally
-  std::string output;   // stdout and stderr, interleaved
+  int exit_code = -1;  // -1 when it did not exit normally
+  std::string output;  // stdout and stderr, interleaved
 };
 
 // Runs `<build>/bin/rtdiff args` through the shell, with `env` (e.g. "PYTHONPATH=/x") prefixed.

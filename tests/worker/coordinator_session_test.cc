@@ -7,8 +7,8 @@
 #include <filesystem>
 #include <thread>
 
-#include "common/rpc/wire_format.h"
 #include "common/checkpoint/checkpoint.h"
+#include "common/rpc/wire_format.h"
 #include "tests/worker/fake_coordinator.h"
 #include "worker/checkpoint_cache.h"
 

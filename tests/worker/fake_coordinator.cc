@@ -7,9 +7,9 @@
 #include <sstream>
 #include <thread>
 
-#include "common/checkpoint/checkpoint.h"
 #include "common/base/rng.h"
 #include "common/base/sha256.h"
+#include "common/checkpoint/checkpoint.h"
 
 namespace rtdiff::testing {
 namespace {

@@ -104,7 +104,7 @@ TEST(JobMessagesTest, AssignmentBecomesASpecWithDefaultsForUnsetOptions) {
   states->add_terminal(false);
   states->add_terminal(true);
 
-  absl::StatusOr<JobSpec> spec = JobSpecFromAssignment(a);
+  absl::StatusOr<JobSpec> spec = DecodeJobAssignment(a);
   ASSERT_TRUE(spec.ok()) << spec.status();
   EXPECT_EQ(spec->job_id, "req/3/1");
   EXPECT_EQ(spec->job_index, 3);
@@ -118,10 +118,10 @@ TEST(JobMessagesTest, AssignmentBecomesASpecWithDefaultsForUnsetOptions) {
   EXPECT_EQ(spec->initial_terminal, (std::vector<uint8_t>{0, 1}));
 
   a.mutable_initial_states()->add_terminal(true);  // 3 flags for 2 rows
-  EXPECT_EQ(JobSpecFromAssignment(a).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(DecodeJobAssignment(a).status().code(), absl::StatusCode::kInvalidArgument);
   a.clear_initial_states();
   a.set_job_id("");
-  EXPECT_EQ(JobSpecFromAssignment(a).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(DecodeJobAssignment(a).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
 }  // namespace

@@ -14,6 +14,15 @@
 namespace rtdiff {
 namespace {
 
+// Whether `runner` has a busy slot within 10 s (polled every 5 ms).
+bool BecomesBusy(const JobRunner& runner) {
+  for (int i = 0; i < 2000; ++i) {
+    if (runner.busy_slots() > 0) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  return false;
+}
+
 namespace fs = std::filesystem;
 
 // Collects job outcomes delivered on pool threads.
@@ -208,7 +217,7 @@ TEST_F(JobRunnerTest, CancelledJobStopsWithinOneSamplingStep) {
   JobSpec spec = Spec("long", 0);
   spec.options.sampling_steps = steps;
   ASSERT_TRUE(runner->Submit(spec, outcomes.Callback()).ok());
-  while (runner->busy_slots() == 0) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  ASSERT_TRUE(BecomesBusy(*runner)) << "no job started within 10 s";
   std::this_thread::sleep_for(std::chrono::milliseconds(200));  // well into sampling
   ASSERT_FALSE(outcomes.Has("long"));
   const auto cancelled_at = std::chrono::steady_clock::now();
@@ -230,7 +239,7 @@ TEST_F(JobRunnerTest, JobCancelledBeforeItStartsCompletesAtOnce) {
   JobSpec blocker = Spec("blocker", 0);
   blocker.options.sampling_steps = 5000000;
   ASSERT_TRUE(runner->Submit(blocker, outcomes.Callback()).ok());
-  while (runner->busy_slots() == 0) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  ASSERT_TRUE(BecomesBusy(*runner)) << "no job started within 10 s";
   ASSERT_TRUE(runner->Submit(Spec("queued", 1), outcomes.Callback()).ok());
   EXPECT_TRUE(runner->Cancel("queued"));
   EXPECT_TRUE(outcomes.Has("queued"));  // completed by Cancel itself
@@ -249,7 +258,7 @@ TEST_F(JobRunnerTest, DuplicateJobIdIsRefusedWhileTheFirstRuns) {
   JobSpec spec = Spec("dup", 0);
   spec.options.sampling_steps = 5000000;
   ASSERT_TRUE(runner->Submit(spec, outcomes.Callback()).ok());
-  while (runner->busy_slots() == 0) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  ASSERT_TRUE(BecomesBusy(*runner)) << "no job started within 10 s";
   EXPECT_EQ(runner->Submit(spec, outcomes.Callback()).code(), absl::StatusCode::kAlreadyExists);
   runner->Shutdown();
   EXPECT_EQ(outcomes.Wait("dup", absl::Seconds(1))->batch.status().code(),

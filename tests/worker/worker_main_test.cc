@@ -21,13 +21,13 @@ namespace rtdiff {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::FakeCoordinator;
+using testing::FakeServer;
 using testing::HealthStatus;
 using testing::HttpGet;
 using testing::kNotServing;
 using testing::kServing;
 using testing::WaitFor;
-using testing::FakeCoordinator;
-using testing::FakeServer;
 
 const std::string kWorker = RTDIFF_WORKER_BINARY;
 

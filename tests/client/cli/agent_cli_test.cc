@@ -5,9 +5,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-#include <string>
-
 #include <nlohmann/json.hpp>
+#include <string>
 
 #include "common/data/d4rl_hdf5.h"
 #include "tests/support/cli_runner.h"
@@ -34,8 +33,10 @@ class AgentCliTest : public ::testing::Test {
                         ("rtdiff_agent_cli_test_" + std::to_string(::getpid())));
     fs::remove_all(*dir_);
     fs::create_directories(*dir_);
-    const RunResult gen = RunRtdiff("dataset generate --env maze2d-umaze --steps 5000 --seed 2 "
-                                    "--action-noise 0.5 --out " + Path("umaze.hdf5"));
+    const RunResult gen = RunRtdiff(
+        "dataset generate --env maze2d-umaze --steps 5000 --seed 2 "
+        "--action-noise 0.5 --out " +
+        Path("umaze.hdf5"));
     ASSERT_EQ(gen.exit_code, 0) << gen.output;
   }
   static void TearDownTestSuite() {
@@ -96,8 +97,9 @@ TEST_F(AgentCliTest, TrainWritesTheCurveTheReportAndAJsonLastLine) {
   std::ifstream curve(run + "/curve.csv");
   std::string header, line;
   std::getline(curve, header);
-  EXPECT_EQ(header, "updates,wall_seconds,normalized_score,normalized_stderr,mean_return,"
-                    "synthetic_transitions");
+  EXPECT_EQ(header,
+            "updates,wall_seconds,normalized_score,normalized_stderr,mean_return,"
+            "synthetic_transitions");
   int rows = 0;
   while (std::getline(curve, line)) ++rows;
   EXPECT_EQ(rows, 3);
@@ -118,8 +120,8 @@ TEST_F(AgentCliTest, SameSeedGivesTheSameRun) {
 }
 
 TEST_F(AgentCliTest, AnUnknownAlgorithmIsAUsageErrorNamingTheFlag) {
-  const RunResult r = RunRtdiff("agent train --algo sac --data " + Path("umaze.hdf5") +
-                                " --out " + Path("bad-algo"));
+  const RunResult r = RunRtdiff("agent train --algo sac --data " + Path("umaze.hdf5") + " --out " +
+                                Path("bad-algo"));
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find("--algo"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("td3bc or iql"), std::string::npos) << r.output;
@@ -128,8 +130,8 @@ TEST_F(AgentCliTest, AnUnknownAlgorithmIsAUsageErrorNamingTheFlag) {
 
 TEST_F(AgentCliTest, SyntheticDimsThatDisagreeWithTheDataNameBothFiles) {
   const std::string bad = WriteSynthetic("wide.hdf5", 5, true);
-  const RunResult r = RunRtdiff("agent train --data " + Path("umaze.hdf5") + " --synthetic " +
-                                bad + " --steps 10 --out " + Path("bad-dims"));
+  const RunResult r = RunRtdiff("agent train --data " + Path("umaze.hdf5") + " --synthetic " + bad +
+                                " --steps 10 --out " + Path("bad-dims"));
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find(bad + " has obs_dim 5"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find(Path("umaze.hdf5") + " has obs_dim 4"), std::string::npos) << r.output;
@@ -137,8 +139,8 @@ TEST_F(AgentCliTest, SyntheticDimsThatDisagreeWithTheDataNameBothFiles) {
 
 TEST_F(AgentCliTest, ASyntheticFileWithoutNextObservationsIsRefused) {
   const std::string bad = WriteSynthetic("no-next.hdf5", 4, false);
-  const RunResult r = RunRtdiff("agent train --data " + Path("umaze.hdf5") + " --synthetic " +
-                                bad + " --steps 10 --out " + Path("no-next"));
+  const RunResult r = RunRtdiff("agent train --data " + Path("umaze.hdf5") + " --synthetic " + bad +
+                                " --steps 10 --out " + Path("no-next"));
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find("next_observations"), std::string::npos) << r.output;
 }
@@ -146,9 +148,9 @@ TEST_F(AgentCliTest, ASyntheticFileWithoutNextObservationsIsRefused) {
 TEST_F(AgentCliTest, AnUnreachableServerIsNamedAndFailsFast) {
   const std::string server = "127.0.0.1:" + std::to_string(testing::FreePort());
   const auto start = std::chrono::steady_clock::now();
-  const RunResult r = RunRtdiff("agent train --data " + Path("umaze.hdf5") + " --server " +
-                                server + " --model maze --num-transitions 100 --steps 10 --out " +
-                                Path("no-server"));
+  const RunResult r =
+      RunRtdiff("agent train --data " + Path("umaze.hdf5") + " --server " + server +
+                " --model maze --num-transitions 100 --steps 10 --out " + Path("no-server"));
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   EXPECT_EQ(r.exit_code, 1) << r.output;
@@ -158,12 +160,14 @@ TEST_F(AgentCliTest, AnUnreachableServerIsNamedAndFailsFast) {
 
 TEST_F(AgentCliTest, StreamFlagsAreCheckedBeforeAnythingRuns) {
   const std::string data = Path("umaze.hdf5");
-  RunResult r = RunRtdiff("agent train --data " + data + " --server 127.0.0.1:1 --out " +
-                          Path("x1"));
+  RunResult r =
+      RunRtdiff("agent train --data " + data + " --server 127.0.0.1:1 --out " + Path("x1"));
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find("--model"), std::string::npos) << r.output;
-  r = RunRtdiff("agent train --data " + data + " --synthetic a.hdf5 --server 127.0.0.1:1 "
-                "--model m --num-transitions 5 --out " + Path("x2"));
+  r = RunRtdiff("agent train --data " + data +
+                " --synthetic a.hdf5 --server 127.0.0.1:1 "
+                "--model m --num-transitions 5 --out " +
+                Path("x2"));
   EXPECT_EQ(r.exit_code, 2) << r.output;
   r = RunRtdiff("agent train --data " + data + " --synthetic-ratio 1.5 --out " + Path("x3"));
   EXPECT_EQ(r.exit_code, 2) << r.output;

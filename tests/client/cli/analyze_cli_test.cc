@@ -14,9 +14,9 @@
 #include <vector>
 
 #include "common/data/d4rl_hdf5.h"
+#include "common/data/synthetic_file.h"
 #include "common/env/env_reward.h"
 #include "tests/support/cli_runner.h"
-#include "common/data/synthetic_file.h"
 
 namespace rtdiff {
 namespace {
@@ -98,11 +98,11 @@ TEST_F(AnalyzeCliTest, JsonLastLineHasEveryKeyAndFractionsSumToOne) {
   const RunResult run = RunRtdiff("analyze --json " + Inputs());
   ASSERT_EQ(run.exit_code, 0) << run.output;
   const nlohmann::json j = nlohmann::json::parse(LastLine(run.output));
-  for (const char* key : {"transition_types", "ks_mean", "corr_similarity", "model_error_mean",
-                          "mean_length", "model_error_median", "model_error_normalized_mean",
-                          "real_model_error_mean", "ks_per_dim", "length_histogram",
-                          "states_beyond_dis_m", "mean_step_length", "real_mean_step_length",
-                          "step_length_ratio", "wall_penetration", "real_wall_penetration"}) {
+  for (const char* key :
+       {"transition_types", "ks_mean", "corr_similarity", "model_error_mean", "mean_length",
+        "model_error_median", "model_error_normalized_mean", "real_model_error_mean", "ks_per_dim",
+        "length_histogram", "states_beyond_dis_m", "mean_step_length", "real_mean_step_length",
+        "step_length_ratio", "wall_penetration", "real_wall_penetration"}) {
     EXPECT_TRUE(j.contains(key)) << key << " missing from " << j.dump();
   }
   const nlohmann::json& t = j["transition_types"];
@@ -143,10 +143,14 @@ TEST_F(AnalyzeCliTest, JsonLastLineHasEveryKeyAndFractionsSumToOne) {
 TEST_F(AnalyzeCliTest, ReadableReportNamesEachPart) {
   const RunResult run = RunRtdiff("analyze " + Inputs());
   ASSERT_EQ(run.exit_code, 0) << run.output;
-  for (const char* part : {"200 synthetic transitions", "fidelity: KS mean",
-                           "correlation similarity", "model error |T(s,a) - s'|^2 (MuJoCo "
-                           "maze2d-umaze", "dataset baseline", "transition types (in = d <= 1): "
-                           "In2In", "trajectory lengths: mean"}) {
+  for (const char* part :
+       {"200 synthetic transitions", "fidelity: KS mean", "correlation similarity",
+        "model error |T(s,a) - s'|^2 (MuJoCo "
+        "maze2d-umaze",
+        "dataset baseline",
+        "transition types (in = d <= 1): "
+        "In2In",
+        "trajectory lengths: mean"}) {
     EXPECT_NE(run.output.find(part), std::string::npos) << part << " not in:\n" << run.output;
   }
 }
@@ -172,8 +176,8 @@ TEST_F(AnalyzeCliTest, PlotWithoutMatplotlibExitsOneAndLeavesNoPng) {
   const fs::path dir = *root_ / "plot_fail";
   fs::create_directories(dir);
   const fs::path png = dir / "trajectories.png";
-  const RunResult run = RunRtdiff("analyze --plot " + png.string() + " " + Inputs(),
-                                  "PYTHONPATH=" + fake.string());
+  const RunResult run =
+      RunRtdiff("analyze --plot " + png.string() + " " + Inputs(), "PYTHONPATH=" + fake.string());
   EXPECT_EQ(run.exit_code, 1) << run.output;
   EXPECT_NE(run.output.find("rtdiff: --plot: matplotlib is not available"), std::string::npos)
       << run.output;
@@ -234,11 +238,10 @@ TEST_F(AnalyzeCliTest, DimsMismatchExitsOneNamingTheFile) {
     std::string expected, args;
   };
   const std::vector<Case> cases = {
-      {"dims mismatch: --data " + narrow_data + " has obs_dim 3, the model " + Model() +
-           " has 4",
+      {"dims mismatch: --data " + narrow_data + " has obs_dim 3, the model " + Model() + " has 4",
        "--model " + Model() + " --data " + narrow_data + " --synthetic " + Synthetic()},
-      {"dims mismatch: --synthetic " + narrow_synthetic + " has obs_dim 3, the model " +
-           Model() + " has 4",
+      {"dims mismatch: --synthetic " + narrow_synthetic + " has obs_dim 3, the model " + Model() +
+           " has 4",
        "--model " + Model() + " --data " + Data() + " --synthetic " + narrow_synthetic},
   };
   for (const Case& c : cases) {
@@ -292,9 +295,9 @@ TEST_F(AnalyzeCliTest, BadRewardSourcesAndEncodingsAreRefusedNamingTheFlag) {
   EXPECT_NE(run.output.find("rewards = env"), std::string::npos) << run.output;
   EXPECT_NE(run.output.find("point-2d"), std::string::npos) << run.output;
   EXPECT_FALSE(fs::exists(Path("x.hdf5")));
-  for (const std::string& flags : {std::string("--state-encoding deltas"),
-                                   std::string("--reward-weight 0"),
-                                   std::string("--reward-weight 1.5")}) {
+  for (const std::string& flags :
+       {std::string("--state-encoding deltas"), std::string("--reward-weight 0"),
+        std::string("--reward-weight 1.5")}) {
     run = RunRtdiff("train --data " + Data() + " --out " + Path("never") + " --steps 5 " + flags);
     EXPECT_EQ(run.exit_code, 2) << flags << ": " << run.output;
     EXPECT_NE(run.output.find(flags.substr(0, flags.find(' '))), std::string::npos) << run.output;
@@ -316,7 +319,8 @@ TEST_F(AnalyzeCliTest, ResimulatedSyntheticFileHasNoModelErrorAndKeepsStatesAndA
   EXPECT_EQ(after->actions.data, before->actions.data);
   EXPECT_EQ(after->trajectories.size(), before->trajectories.size());
   EXPECT_NE(after->next_observations.data, before->next_observations.data);
-  run = RunRtdiff("analyze --json --model " + Model() + " --data " + Data() + " --synthetic " + out);
+  run =
+      RunRtdiff("analyze --json --model " + Model() + " --data " + Data() + " --synthetic " + out);
   ASSERT_EQ(run.exit_code, 0) << run.output;
   const nlohmann::json j = nlohmann::json::parse(LastLine(run.output));
   EXPECT_LT(j["model_error_mean"].get<double>(), 3e-13);
@@ -329,11 +333,13 @@ TEST_F(AnalyzeCliTest, ResimulateRefusesUnknownEnvironmentsAndMissingFiles) {
                       " --steps 4 --num-transitions 20 --out " + unknown)
                 .exit_code,
             0);
-  RunResult run = RunRtdiff("dataset resimulate --synthetic " + unknown + " --out " + Path("y.hdf5"));
+  RunResult run =
+      RunRtdiff("dataset resimulate --synthetic " + unknown + " --out " + Path("y.hdf5"));
   EXPECT_EQ(run.exit_code, 2) << run.output;
   EXPECT_NE(run.output.find("--env"), std::string::npos) << run.output;
   EXPECT_NE(run.output.find("point-2d"), std::string::npos) << run.output;
-  run = RunRtdiff("dataset resimulate --synthetic " + Path("nope.hdf5") + " --out " + Path("y.hdf5"));
+  run =
+      RunRtdiff("dataset resimulate --synthetic " + Path("nope.hdf5") + " --out " + Path("y.hdf5"));
   EXPECT_EQ(run.exit_code, 1) << run.output;
   EXPECT_NE(run.output.find("nope.hdf5"), std::string::npos) << run.output;
   EXPECT_FALSE(fs::exists(Path("y.hdf5")));

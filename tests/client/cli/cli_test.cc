@@ -3,9 +3,8 @@
 
 #include <cstdio>
 #include <filesystem>
-#include <string>
-
 #include <nlohmann/json.hpp>
+#include <string>
 
 #include "common/data/d4rl_hdf5.h"
 #include "tests/support/cli_runner.h"
@@ -36,7 +35,8 @@ class CliTest : public ::testing::Test {
 
 TEST_F(CliTest, GeneratesADatasetThatInspectDescribes) {
   const std::string out = Path("umaze.hdf5");
-  RunResult gen = RunRtdiff("dataset generate --env maze2d-umaze --steps 5000 --seed 3 --out " + out);
+  RunResult gen =
+      RunRtdiff("dataset generate --env maze2d-umaze --steps 5000 --seed 3 --out " + out);
   ASSERT_EQ(gen.exit_code, 0) << gen.output;
   ASSERT_TRUE(fs::exists(out));
   absl::StatusOr<Dataset> d = ReadD4rlFile(out);
@@ -75,7 +75,7 @@ TEST_F(CliTest, UnknownEnvIsAUsageErrorListingValidNames) {
 TEST_F(CliTest, NonPositiveStepsAreRefused) {
   for (const char* steps : {"0", "-5"}) {
     RunResult r = RunRtdiff(std::string("dataset generate --env maze2d-umaze --steps ") + steps +
-                      " --out " + Path("x.hdf5"));
+                            " --out " + Path("x.hdf5"));
     EXPECT_EQ(r.exit_code, 2) << r.output;
     EXPECT_NE(r.output.find("--steps"), std::string::npos) << r.output;
     EXPECT_FALSE(fs::exists(Path("x.hdf5")));
@@ -83,8 +83,8 @@ TEST_F(CliTest, NonPositiveStepsAreRefused) {
   RunResult episodes = RunRtdiff("env rollout --env maze2d-umaze --episodes 0");
   EXPECT_EQ(episodes.exit_code, 2);
   EXPECT_NE(episodes.output.find("--episodes"), std::string::npos);
-  RunResult noise =
-      RunRtdiff("dataset generate --env maze2d-umaze --steps 5 --action-noise -1 --out " + Path("x"));
+  RunResult noise = RunRtdiff(
+      "dataset generate --env maze2d-umaze --steps 5 --action-noise -1 --out " + Path("x"));
   EXPECT_EQ(noise.exit_code, 2);
   EXPECT_NE(noise.output.find("--action-noise"), std::string::npos);
 }
@@ -102,14 +102,19 @@ TEST_F(CliTest, UnwritableOutputFailsBeforeWorkAndLeavesNoFile) {
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find(out), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(out));
-  RunResult dir = RunRtdiff("dataset generate --env maze2d-umaze --steps 100 --out " + dir_.string());
+  RunResult dir =
+      RunRtdiff("dataset generate --env maze2d-umaze --steps 100 --out " + dir_.string());
   EXPECT_EQ(dir.exit_code, 1) << dir.output;
   EXPECT_NE(dir.output.find("is a directory"), std::string::npos);
 }
 
 TEST_F(CliTest, InspectOfABadFileFailsNamingTheFile) {
   const std::string bad = Path("not_hdf5.hdf5");
-  { std::FILE* f = std::fopen(bad.c_str(), "w"); std::fputs("hello", f); std::fclose(f); }
+  {
+    std::FILE* f = std::fopen(bad.c_str(), "w");
+    std::fputs("hello", f);
+    std::fclose(f);
+  }
   RunResult r = RunRtdiff("dataset inspect " + bad);
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find(bad), std::string::npos) << r.output;
@@ -119,7 +124,8 @@ TEST_F(CliTest, InspectOfABadFileFailsNamingTheFile) {
 }
 
 TEST_F(CliTest, RolloutJsonReportsScores) {
-  RunResult r = RunRtdiff("env rollout --env maze2d-umaze --policy random --episodes 20 --seed 1 --json");
+  RunResult r =
+      RunRtdiff("env rollout --env maze2d-umaze --policy random --episodes 20 --seed 1 --json");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const nlohmann::json j = nlohmann::json::parse(LastLine(r.output));
   for (const char* key : {"mean_return", "std_return", "normalized_score", "episodes"}) {

@@ -9,8 +9,8 @@
 #include <memory>
 
 #include "client/rl/replay_buffer.h"
-#include "common/runtime/compute_threads.h"
 #include "common/base/rng.h"
+#include "common/runtime/compute_threads.h"
 
 namespace rtdiff {
 namespace {
@@ -20,7 +20,9 @@ namespace {
 constexpr double kGoal = 0.6;
 constexpr int kEpisodeSteps = 20;
 
-double StepX(double x, double a) { return std::clamp(x + 0.2 * std::clamp(a, -1.0, 1.0), -1.0, 1.0); }
+double StepX(double x, double a) {
+  return std::clamp(x + 0.2 * std::clamp(a, -1.0, 1.0), -1.0, 1.0);
+}
 double Reward(double x) { return std::abs(x - kGoal) <= 0.1 ? 1.0 : 0.0; }
 double ExpertAction(double x) { return std::clamp(5.0 * (kGoal - x), -1.0, 1.0); }
 
@@ -40,8 +42,8 @@ Dataset MakeDataset(int episodes, uint64_t seed) {
     double x = rng.Uniform(-1, 1);
     const bool expert = e % 2 == 0;
     for (int k = 0; k < kEpisodeSteps; ++k, ++t) {
-      const double a = expert ? std::clamp(ExpertAction(x) + 0.3 * rng.Normal(), -1.0, 1.0)
-                              : rng.Uniform(-1, 1);
+      const double a =
+          expert ? std::clamp(ExpertAction(x) + 0.3 * rng.Normal(), -1.0, 1.0) : rng.Uniform(-1, 1);
       const double x2 = StepX(x, a);
       d.observations.at(t, 0) = static_cast<float>(x);
       d.actions.at(t, 0) = static_cast<float>(a);

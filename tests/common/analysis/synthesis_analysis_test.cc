@@ -253,12 +253,15 @@ TEST_F(SynthesisAnalysisTest, TransitionTypesOnHandMadeStatesCountWallStatesAsOu
   for (const auto& s : out_states) ASSERT_GT(detector.NormalizedDistance(s.data()), 1.5);
 
   // 4 in→in, 3 in→out, 2 out→in, 1 out→out, each its own trajectory of one transition.
-  struct Pair { const std::array<float, 4>& from; const std::array<float, 4>& to; };
-  const std::vector<Pair> pairs = {
-      {in_states[0], in_states[1]},  {in_states[1], in_states[2]},  {in_states[2], in_states[0]},
-      {in_states[0], in_states[0]},  {in_states[0], out_states[0]}, {in_states[1], out_states[1]},
-      {in_states[2], out_states[2]}, {out_states[3], in_states[0]}, {out_states[0], in_states[1]},
-      {out_states[1], out_states[2]}};
+  struct Pair {
+    const std::array<float, 4>& from;
+    const std::array<float, 4>& to;
+  };
+  const std::vector<Pair> pairs = {{in_states[0], in_states[1]},  {in_states[1], in_states[2]},
+                                   {in_states[2], in_states[0]},  {in_states[0], in_states[0]},
+                                   {in_states[0], out_states[0]}, {in_states[1], out_states[1]},
+                                   {in_states[2], out_states[2]}, {out_states[3], in_states[0]},
+                                   {out_states[0], in_states[1]}, {out_states[1], out_states[2]}};
   TransitionBatch b;
   const int64_t n = static_cast<int64_t>(pairs.size());
   b.observations = FloatMatrix(n, 4);

@@ -16,7 +16,7 @@ void ExpectError(const absl::Status& status, const std::string& part) {
 }
 
 TEST(DocFieldsTest, ReadsTypedAndDottedFields) {
-  const json doc = {{"format", "x"}, {"version", 2}, {"net", {{"width", 8}}},
+  const json doc = {{"format", "x"},   {"version", 2}, {"net", {{"width", 8}}},
                     {"v", {1.5, 2.0}}, {"flag", true}, {"loss", nullptr}};
   const DocFields r("f.bin", doc);
   EXPECT_EQ(*r.Int("net.width", 1, 10), 8);
@@ -29,8 +29,8 @@ TEST(DocFieldsTest, ReadsTypedAndDottedFields) {
 }
 
 TEST(DocFieldsTest, EveryErrorNamesTheSourceAndTheField) {
-  const json doc = {{"format", "x"}, {"version", 2}, {"net", {{"width", "8"}}},
-                    {"v", {1.5, 2.0}}, {"n", 11}, {"loss", nullptr}};
+  const json doc = {{"format", "x"},   {"version", 2}, {"net", {{"width", "8"}}},
+                    {"v", {1.5, 2.0}}, {"n", 11},      {"loss", nullptr}};
   const DocFields r("f.bin", doc);
   ExpectError(r.Int("net.depth").status(), "field 'net.depth' is missing");
   ExpectError(r.Int("net.width").status(), "field 'net.width' must be an integer, got \"8\"");

@@ -11,8 +11,9 @@ TEST(HostPortTest, AcceptsHostColonPort) {
     const char* host;
     int port;
   };
-  for (const Case& c : {Case{"0.0.0.0:50051", "0.0.0.0", 50051}, Case{"localhost:0", "localhost", 0},
-                        Case{"[::]:8080", "[::]", 8080}, Case{"127.0.0.1:65535", "127.0.0.1", 65535}}) {
+  for (const Case& c :
+       {Case{"0.0.0.0:50051", "0.0.0.0", 50051}, Case{"localhost:0", "localhost", 0},
+        Case{"[::]:8080", "[::]", 8080}, Case{"127.0.0.1:65535", "127.0.0.1", 65535}}) {
     auto parsed = ParseHostPort(c.address, "--listen");
     ASSERT_TRUE(parsed.ok()) << c.address << ": " << parsed.status();
     EXPECT_EQ(parsed->host, c.host);

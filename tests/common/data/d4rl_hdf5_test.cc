@@ -1,8 +1,11 @@
 // Tests for common/data/d4rl_hdf5.h: round trips, every kind of bad file, atomic writes, and h5py
-// interoperability in both directions (via tests/common/data/h5py_roundtrip.py and /usr/bin/python3).
+// interoperability in both directions (via tests/common/data/h5py_roundtrip.py and
+// /usr/bin/python3).
 #include "common/data/d4rl_hdf5.h"
 
 #include <H5Cpp.h>
+#include <linux/capability.h>
+#include <sys/syscall.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -32,6 +35,24 @@ namespace rtdiff {
 namespace {
 
 namespace fs = std::filesystem;
+
+// Runs `check` in a forked child whose process has no capabilities, so file permissions apply
+// even when the tests run as root (CAP_DAC_OVERRIDE would bypass them). True when the child could
+// drop them and `check` returned true.
+bool HoldsWithoutCapabilities(const std::function<::testing::AssertionResult()>& check) {
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    __user_cap_header_struct header{_LINUX_CAPABILITY_VERSION_3, 0};
+    __user_cap_data_struct data[_LINUX_CAPABILITY_U32S_3] = {};
+    if (::syscall(SYS_capset, &header, data) != 0) ::_exit(2);
+    const ::testing::AssertionResult result = check();
+    if (!result) std::fprintf(stderr, "in the child without capabilities: %s\n", result.message());
+    ::_exit(result ? 0 : 1);
+  }
+  int status = 0;
+  if (pid < 0 || ::waitpid(pid, &status, 0) != pid) return false;
+  return WIFEXITED(status) && WEXITSTATUS(status) == 0;
+}
 
 constexpr int64_t kRows = 20;
 constexpr char kPython[] = "/usr/bin/python3";
@@ -220,9 +241,9 @@ TEST_F(D4rlHdf5Test, AuxiliaryArraysRoundTripAndReservedKeysAreRefused) {
   const Dataset d = MakeDataset(kRows);
   const std::string path = Path("aux.hdf5");
   AuxiliaryArray lengths{"trajectories/length", AuxiliaryArray::Type::kInt64, {}, {3, 0, 32}};
-  AuxiliaryArray seeds{"trajectories/seed", AuxiliaryArray::Type::kInt64, {},
-                       {-1, INT64_MAX, 7}};
-  AuxiliaryArray cut{"trajectories/cut_distance", AuxiliaryArray::Type::kFloat32, {1.5f, 2.f, -1.f}, {}};
+  AuxiliaryArray seeds{"trajectories/seed", AuxiliaryArray::Type::kInt64, {}, {-1, INT64_MAX, 7}};
+  AuxiliaryArray cut{
+      "trajectories/cut_distance", AuxiliaryArray::Type::kFloat32, {1.5f, 2.f, -1.f}, {}};
   ASSERT_TRUE(WriteD4rlFile(path, d, {lengths, seeds, cut}).ok());
   auto got = ReadAuxiliaryArray(path, "trajectories/length", AuxiliaryArray::Type::kInt64);
   ASSERT_TRUE(got.ok()) << got.status();
@@ -460,10 +481,12 @@ TEST_F(D4rlHdf5Test, DirectoryIsRejected) {
 }
 
 TEST_F(D4rlHdf5Test, UnreadableFileIsRejected) {
-  if (::geteuid() == 0) GTEST_SKIP() << "root can read any file";
   const std::string path = WriteValidFile();
   fs::permissions(path, fs::perms::none);
-  EXPECT_TRUE(HasError(ReadD4rlFile(path), kInvalid, {path, "cannot open"}));
+  // In a child without capabilities, so the permission bits hold for root too.
+  EXPECT_TRUE(HoldsWithoutCapabilities([&] {
+    return HasError(ReadD4rlFile(path), kInvalid, {path, "cannot open"});
+  }));
 }
 
 TEST_F(D4rlHdf5Test, NonHdf5FileIsRejected) {
@@ -786,13 +809,14 @@ TEST_F(D4rlHdf5Test, WriteBelowARegularFileIsRejected) {
 }
 
 TEST_F(D4rlHdf5Test, WriteToUnwritableDirectoryNamesThePath) {
-  if (::geteuid() == 0) GTEST_SKIP() << "root can write into any directory";
   const std::string ro = Path("ro");
   fs::create_directory(ro);
   fs::permissions(ro, fs::perms::owner_read | fs::perms::owner_exec);
   const std::string path = ro + "/out.hdf5";
-  EXPECT_TRUE(HasError(WriteD4rlFile(path, MakeDataset(kRows)), absl::StatusCode::kPermissionDenied,
-                       {path, "not writable"}));
+  EXPECT_TRUE(HoldsWithoutCapabilities([&] {
+    return HasError(WriteD4rlFile(path, MakeDataset(kRows)), absl::StatusCode::kPermissionDenied,
+                    {path, "not writable"});
+  }));
   fs::permissions(ro, fs::perms::owner_all);
   EXPECT_TRUE(ListDir(ro).empty());
 }

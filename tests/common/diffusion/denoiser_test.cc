@@ -1,8 +1,7 @@
 #include "common/diffusion/denoiser.h"
 
-#include <gtest/gtest.h>
-
 #include <ATen/CPUGeneratorImpl.h>
+#include <gtest/gtest.h>
 
 #include "common/diffusion/edm.h"
 
@@ -60,12 +59,12 @@ TEST_P(DenoiserTest, ForwardInferenceMatchesForward) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Shapes, DenoiserTest,
-                         ::testing::Values(Shape{64, 2, 3, 10, 4},     // tiny, conditional
-                                           Shape{256, 3, 37, 231, 4},  // Maze2D dims, odd batch
-                                           Shape{128, 1, 5, 12, 0},    // unconditional
+                         ::testing::Values(Shape{64, 2, 3, 10, 4},       // tiny, conditional
+                                           Shape{256, 3, 37, 231, 4},    // Maze2D dims, odd batch
+                                           Shape{128, 1, 5, 12, 0},      // unconditional
                                            Shape{1024, 6, 256, 231, 4},  // the CPU default
                                            Shape{512, 4, 19, 231, 4, 256},  // DefaultTimeDim
-                                           Shape{32, 0, 1, 7, 0}));    // no blocks, one row
+                                           Shape{32, 0, 1, 7, 0}));         // no blocks, one row
 
 TEST_F(DenoiserTest, MacsPerRowIsTheSumOverLinearShapesWhichMatchTheParameters) {
   const DenoiserConfig config = Config(96, 3);

@@ -1,15 +1,14 @@
 // Tests that prove the diffusion engine learns: small networks, fixed seeds, each well under a
 // minute on 2 cores.
-#include <gtest/gtest.h>
-
 #include <ATen/CPUGeneratorImpl.h>
+#include <gtest/gtest.h>
 
 #include <cmath>
 
-#include "common/diffusion/diffusion_model.h"
-#include "common/diffusion/edm.h"
 #include "common/base/rng.h"
 #include "common/base/statistics.h"
+#include "common/diffusion/diffusion_model.h"
+#include "common/diffusion/edm.h"
 #include "common/diffusion/trainer.h"
 
 namespace rtdiff {
@@ -180,8 +179,8 @@ TEST_F(LinearSystemTest, GeneratedTransitionsObeyTheDynamics) {
     const float* row = x.row(r);
     const float* other = x.row((r + 97) % x.rows);
     for (int i = 1; i <= 4; ++i) {
-      const float* prev = row + i * width;         // s_{-i}, a_{-i}
-      const float* next = row + (i - 1) * width;   // s_{-i+1}
+      const float* prev = row + i * width;        // s_{-i}, a_{-i}
+      const float* next = row + (i - 1) * width;  // s_{-i+1}
       const float p0 = kA[0][0] * prev[0] + kA[0][1] * prev[1] + kB[0] * prev[2];
       const float p1 = kA[1][0] * prev[0] + kA[1][1] * prev[1] + kB[1] * prev[2];
       model_residual += (p0 - next[0]) * (p0 - next[0]) + (p1 - next[1]) * (p1 - next[1]);

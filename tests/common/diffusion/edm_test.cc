@@ -1,8 +1,7 @@
 #include "common/diffusion/edm.h"
 
-#include <gtest/gtest.h>
-
 #include <ATen/CPUGeneratorImpl.h>
+#include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>

@@ -4,8 +4,8 @@
 
 #include <cmath>
 
-#include "common/env/env_registry.h"
 #include "common/base/rng.h"
+#include "common/env/env_registry.h"
 
 namespace rtdiff {
 namespace {
@@ -60,7 +60,7 @@ TEST_F(Maze2dEnvTest, SparseRewardFiresExactlyWithinHalfOfTheGoal) {
   EXPECT_EQ(env->RewardAt(goal[0] + 0.4999, goal[1]), 1.0);
   EXPECT_EQ(env->RewardAt(goal[0] + 0.5, goal[1]), 1.0);
   EXPECT_EQ(env->RewardAt(goal[0] + 0.5001, goal[1]), 0.0);
-  EXPECT_EQ(env->RewardAt(goal[0] + 0.3, goal[1] + 0.4), 1.0);   // distance exactly 0.5
+  EXPECT_EQ(env->RewardAt(goal[0] + 0.3, goal[1] + 0.4), 1.0);  // distance exactly 0.5
   EXPECT_EQ(env->RewardAt(goal[0] + 0.3, goal[1] + 0.41), 0.0);
   // Along random rollouts, the reward of every step is the indicator of the new observation.
   Rng rng(3);

@@ -81,11 +81,11 @@ TEST(MazeLayoutGeometryTest, MapsObservationPositionsToCellsWithD4rlOffset) {
   EXPECT_EQ(layout->DepthInsideWall(1.0, 1.0), 0.0);
   // Distance to the nearest wall box: cell (2, 1)'s box spans x in [1.3, 2.3]; cell (1, 0)'s
   // spans y in [-0.7, 0.3]; cell (0, 1)'s spans x in [-0.7, 0.3].
-  EXPECT_NEAR(layout->DistanceToWall(1.2, 1.0), 0.1, 1e-12);   // below wall (2, 1)
-  EXPECT_NEAR(layout->DistanceToWall(0.8, 0.6), 0.3, 1e-12);   // beside wall (1, 0)
-  EXPECT_NEAR(layout->DistanceToWall(1.0, 1.0), 0.3, 1e-12);   // the goal, 0.3 above (2, 1)
-  EXPECT_NEAR(layout->DistanceToWall(1.0, 2.0), 0.3, 1e-12);   // cell (1, 2): wall (2, 2) below
-  EXPECT_EQ(layout->DistanceToWall(1.8, 0.8), 0.0);            // inside a wall
+  EXPECT_NEAR(layout->DistanceToWall(1.2, 1.0), 0.1, 1e-12);     // below wall (2, 1)
+  EXPECT_NEAR(layout->DistanceToWall(0.8, 0.6), 0.3, 1e-12);     // beside wall (1, 0)
+  EXPECT_NEAR(layout->DistanceToWall(1.0, 1.0), 0.3, 1e-12);     // the goal, 0.3 above (2, 1)
+  EXPECT_NEAR(layout->DistanceToWall(1.0, 2.0), 0.3, 1e-12);     // cell (1, 2): wall (2, 2) below
+  EXPECT_EQ(layout->DistanceToWall(1.8, 0.8), 0.0);              // inside a wall
   EXPECT_NEAR(layout->DistanceToWall(2.25, 2.35), 0.05, 1e-12);  // free cell (2, 3), by (2, 2)
 }
 

@@ -61,7 +61,8 @@ TEST_F(WaypointControllerTest, PlansTheCellPathWithJitteredWaypoints) {
 // brings the ball to the goal within the episode limit.
 TEST_F(WaypointControllerTest, ReachesTheGoalFromEveryFreeCellOfUmaze) {
   for (const GridCell& start : env_->layout().FreeAndGoalCells()) {
-    for (const auto& offset : {std::array{0.0, 0.0}, std::array{0.1, -0.1}, std::array{-0.1, 0.1}}) {
+    for (const auto& offset :
+         {std::array{0.0, 0.0}, std::array{0.1, -0.1}, std::array{-0.1, 0.1}}) {
       WaypointController controller(env_->layout(), 11);
       env_->SetState({start.row + offset[0], start.col + offset[1], 0.0, 0.0});
       Observation obs = env_->GetObservation();

@@ -121,9 +121,9 @@ TEST_F(WindowEncodingTest, IncrementWindowsRoundTripForEveryDirection) {
   // (2i + 1) · 2⁻²⁴ · max_j≤i |s_j| per dimension.
   // Measured: 93% of the rebuilt values of trajectory windows and 98% of transition rows come back
   // bit for bit.
-  for (auto [direction, horizon] : {std::pair{Direction::kReverse, int64_t{32}},
-                                    std::pair{Direction::kForward, int64_t{32}},
-                                    std::pair{Direction::kTransition, int64_t{0}}}) {
+  for (auto [direction, horizon] :
+       {std::pair{Direction::kReverse, int64_t{32}}, std::pair{Direction::kForward, int64_t{32}},
+        std::pair{Direction::kTransition, int64_t{0}}}) {
     SCOPED_TRACE(DirectionName(direction));
     auto windows = TrajectoryWindows::Create(MazeData(), direction, horizon);
     ASSERT_TRUE(windows.ok()) << windows.status();
@@ -131,13 +131,11 @@ TEST_F(WindowEncodingTest, IncrementWindowsRoundTripForEveryDirection) {
     std::vector<float> raw(static_cast<size_t>(layout.sample_dim())), x(raw.size()), cond(4);
     const int64_t width = layout.column_width();
     const std::vector<int64_t> state_at =
-        direction == Direction::kTransition
-            ? std::vector<int64_t>{0, width}
-            : [&] {
-                std::vector<int64_t> at;
-                for (int64_t c = 0; c <= horizon; ++c) at.push_back(c * width);
-                return at;
-              }();
+        direction == Direction::kTransition ? std::vector<int64_t>{0, width} : [&] {
+          std::vector<int64_t> at;
+          for (int64_t c = 0; c <= horizon; ++c) at.push_back(c * width);
+          return at;
+        }();
     int64_t values = 0, inexact = 0;
     for (int64_t i = 0; i < windows->size(); i += 7) {
       windows->Fill(i, raw.data(), cond.data());
@@ -159,8 +157,10 @@ TEST_F(WindowEncodingTest, IncrementWindowsRoundTripForEveryDirection) {
         const int64_t c = static_cast<int64_t>(state_at.size()) - 1 - column;
         const int64_t dim = static_cast<int64_t>(k) - state_at[c];
         double largest = 0;
-        for (int64_t j = 0; j <= c; ++j) largest = std::max(largest, static_cast<double>(std::abs(raw[state_at[j] + dim])));
-        ASSERT_LE(std::abs(static_cast<double>(x[k]) - raw[k]), (2 * c + 1) * std::ldexp(largest, -24))
+        for (int64_t j = 0; j <= c; ++j)
+          largest = std::max(largest, static_cast<double>(std::abs(raw[state_at[j] + dim])));
+        ASSERT_LE(std::abs(static_cast<double>(x[k]) - raw[k]),
+                  (2 * c + 1) * std::ldexp(largest, -24))
             << "column " << c << " dim " << dim;
         inexact += x[k] != raw[k];
         ++values;
@@ -206,8 +206,7 @@ TEST_F(WindowEncodingTest, EncodeDecodeRoundTripsWithExactColumnZeroAndWeightedR
   n->EncodeSamples(x.data(), 1);
   // Column 1's x is an increment: (Δx − delta_mean) / (delta_std + ε).
   const float dx = raw[width] - raw[0];
-  EXPECT_NEAR(x[width], (dx - n->stats().delta_mean[0]) / (n->stats().delta_std[0] + 1e-5f),
-              1e-4);
+  EXPECT_NEAR(x[width], (dx - n->stats().delta_mean[0]) / (n->stats().delta_std[0] + 1e-5f), 1e-4);
   // The reward channel has std 0.25: (r − mean) / ((std + ε) / 0.25).
   const int64_t r = 4 + 2;
   EXPECT_NEAR(x[r], (raw[r] - n->stats().reward_mean) * 0.25f / (n->stats().reward_std + 1e-5f),

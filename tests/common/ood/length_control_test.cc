@@ -52,7 +52,9 @@ INSTANTIATE_TEST_SUITE_P(
         TruncationCase{"InfinityCuts", {0.1, std::numeric_limits<double>::infinity()}, 1.5, 0},
         TruncationCase{"OnlyS0GivesZero", {0.3}, 1.5, 0},
         TruncationCase{"EmptyGivesZero", {}, 1.5, 0}),
-    [](const ::testing::TestParamInfo<TruncationCase>& param_info) { return param_info.param.name; });
+    [](const ::testing::TestParamInfo<TruncationCase>& param_info) {
+      return param_info.param.name;
+    });
 
 TEST(LengthControlDefaultsTest, DefaultThresholdIsOnePointFive) { EXPECT_EQ(kDefaultDisM, 1.5); }
 

@@ -11,10 +11,10 @@
 #include <limits>
 #include <thread>
 
+#include "common/base/rng.h"
 #include "common/env/env_registry.h"
 #include "common/env/maze2d_dataset_generator.h"
 #include "common/env/maze_layout.h"
-#include "common/base/rng.h"
 
 namespace rtdiff {
 namespace {

@@ -41,7 +41,8 @@ TEST(MetricsHttpServerTest, AnswersMetricsAndRefusesEverythingElseWithItsStatus)
   const std::string ok = Exchange(port, "GET /metrics HTTP/1.1\r\nHost: x\r\n\r\n");
   EXPECT_EQ(ok.rfind("HTTP/1.1 200 OK\r\n", 0), 0u) << ok;
   EXPECT_NE(ok.find("Content-Type: text/plain; version=0.0.4"), std::string::npos) << ok;
-  EXPECT_NE(ok.find("\r\n\r\n# TYPE rtdiff_x_total counter\nrtdiff_x_total 3\n"), std::string::npos);
+  EXPECT_NE(ok.find("\r\n\r\n# TYPE rtdiff_x_total counter\nrtdiff_x_total 3\n"),
+            std::string::npos);
   EXPECT_NE(Exchange(port, "GET /metrics?x=1 HTTP/1.0\r\n\r\n").find("200 OK"), std::string::npos);
   const std::string head = Exchange(port, "HEAD /metrics HTTP/1.1\r\n\r\n");
   EXPECT_NE(head.find("200 OK"), std::string::npos);

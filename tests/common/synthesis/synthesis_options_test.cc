@@ -26,8 +26,7 @@ TEST(JobInitialStateRowTest, DoesNotOverflowForHugeJobIndices) {
   // exact (128-bit) arithmetic.
   const int64_t job = std::numeric_limits<int64_t>::max();
   const int64_t rows = 7, k = 1 << 20;
-  const int64_t expected =
-      static_cast<int64_t>(((static_cast<__int128>(job) * k) + 5) % rows);
+  const int64_t expected = static_cast<int64_t>(((static_cast<__int128>(job) * k) + 5) % rows);
   const int64_t row = JobInitialStateRow(job, k, 5, rows);
   EXPECT_EQ(row, expected);
   EXPECT_GE(row, 0);

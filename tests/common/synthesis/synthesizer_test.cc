@@ -10,7 +10,8 @@ namespace rtdiff {
 namespace {
 
 // Structural tests on an untrained (randomly initialised) model: the job contract does not depend
-// on sample quality. OOD truncation with a fitted detector is tested in synthesis_ood_test.cc.
+// on sample quality. OOD truncation runs with a real detector fitted on the pool's distribution
+// (OodTruncation* below); its separation quality is measured in tests/common/ood/.
 class SynthesizerTest : public ::testing::Test {
  protected:
   static constexpr int64_t kObs = 4, kAct = 2, kHorizon = 4;
@@ -119,7 +120,8 @@ TEST_F(SynthesizerTest, ReverseTrajectoriesChainIntoTheirDatasetState) {
     bool in_pool = false;
     for (int64_t r = 0; r < pool->states.rows && !in_pool; ++r) {
       bool same = true;
-      for (int64_t c = 0; c < kObs; ++c) same &= pool->states.at(r, c) == job->next_observations.at(last, c);
+      for (int64_t c = 0; c < kObs; ++c)
+        same &= pool->states.at(r, c) == job->next_observations.at(last, c);
       in_pool = same;
     }
     EXPECT_TRUE(in_pool);
@@ -177,9 +179,8 @@ TEST_F(SynthesizerTest, EnvRewardsReplaceTheModelsRewardsWithTheEnvRewardOfEachO
   options.ood_truncation = false;
   options.states_per_job = 3;
   options.noises_per_state = 2;
-  auto model_rewards =
-      Synthesizer::Create(MakeModel(Direction::kReverse, "maze2d-umaze"), nullptr, MakePool(false),
-                          options);
+  auto model_rewards = Synthesizer::Create(MakeModel(Direction::kReverse, "maze2d-umaze"), nullptr,
+                                           MakePool(false), options);
   options.rewards = RewardSource::kEnv;
   auto env_rewards = Synthesizer::Create(MakeModel(Direction::kReverse, "maze2d-umaze"), nullptr,
                                          MakePool(false), options);
@@ -197,8 +198,8 @@ TEST_F(SynthesizerTest, EnvRewardsReplaceTheModelsRewardsWithTheEnvRewardOfEachO
   EXPECT_NE(a->rewards, b->rewards);
 
   // An environment without a known reward function is refused when the synthesizer is made.
-  auto unknown = Synthesizer::Create(MakeModel(Direction::kReverse), nullptr, MakePool(false),
-                                     options);
+  auto unknown =
+      Synthesizer::Create(MakeModel(Direction::kReverse), nullptr, MakePool(false), options);
   ASSERT_FALSE(unknown.ok());
   EXPECT_EQ(unknown.status().code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_NE(unknown.status().message().find("rewards = env"), absl::string_view::npos);
@@ -232,6 +233,97 @@ TEST_F(SynthesizerTest, BadOptionsAreRefusedNamingTheField) {
             absl::StatusCode::kInvalidArgument);
   std::atomic<bool> cancel{true};
   EXPECT_EQ(synth->RunJob(1, 0, &cancel).status().code(), absl::StatusCode::kCancelled);
+}
+
+// A detector fitted on 2000 states drawn like the pool's (N(0, 1) per dimension).
+std::shared_ptr<const OodDetector> FitNormalDetector() {
+  Dataset d;
+  const int64_t n = 2000;
+  d.observations = FloatMatrix(n, 4);  // the fixture's kObs
+  d.actions = FloatMatrix(n, 2);
+  Rng rng(5);
+  for (float& v : d.observations.data) v = static_cast<float>(rng.Normal());
+  d.rewards.assign(n, 0.0f);
+  d.terminals.assign(n, 0);
+  d.timeouts.assign(n, 0);
+  OodOptions o;
+  o.clusters = 4;
+  auto detector = OodDetector::Fit(d, o);
+  EXPECT_TRUE(detector.ok()) << detector.status();
+  return std::shared_ptr<const OodDetector>(std::move(detector).value());
+}
+
+TEST_F(SynthesizerTest, OodTruncationCutsEachTrajectoryAtItsFirstStateBeyondDisM) {
+  const std::shared_ptr<const OodDetector> detector = FitNormalDetector();
+  SynthesisOptions options;
+  options.sampling_steps = 4;
+  options.dis_m = 1.0;
+  options.states_per_job = 8;
+  options.noises_per_state = 4;
+  auto synth =
+      Synthesizer::Create(MakeModel(Direction::kReverse), detector, MakePool(false), options);
+  ASSERT_TRUE(synth.ok()) << synth.status();
+  auto batch = (*synth)->RunJob(/*job_seed=*/3, /*job_index=*/0, nullptr);
+  ASSERT_TRUE(batch.ok()) << batch.status();
+  int64_t cut = 0, whole = 0;
+  for (const TrajectoryRecord& t : batch->trajectories) {
+    if (t.cut_distance >= 0) {
+      ++cut;
+      EXPECT_GT(t.cut_distance, options.dis_m);
+      EXPECT_LT(t.length, kHorizon);
+    } else {
+      ++whole;
+      EXPECT_EQ(t.length, kHorizon);
+    }
+    // Every generated state kept (reverse: each transition's s; its s' is the next one kept, or
+    // the dataset state s0) is within dis_M.
+    for (int64_t i = 0; i < t.length; ++i) {
+      const double d =
+          detector->NormalizedDistance(batch->observations.row(t.first_transition + i));
+      EXPECT_LE(d, options.dis_m) << "trajectory state " << i << " of " << t.length;
+    }
+  }
+  EXPECT_GT(cut, 0) << "an untrained model's states wander out of N(0, 1): some must be cut";
+  EXPECT_EQ(cut + whole, 32);
+
+  // Off, nothing is cut and every trajectory has the full horizon.
+  options.ood_truncation = false;
+  auto off =
+      Synthesizer::Create(MakeModel(Direction::kReverse), detector, MakePool(false), options);
+  ASSERT_TRUE(off.ok()) << off.status();
+  auto all = (*off)->RunJob(3, 0, nullptr);
+  ASSERT_TRUE(all.ok()) << all.status();
+  for (const TrajectoryRecord& t : all->trajectories) {
+    EXPECT_EQ(t.length, kHorizon);
+    EXPECT_EQ(t.cut_distance, -1.0f);
+  }
+}
+
+TEST_F(SynthesizerTest, OodTruncationDropsTransitionsWhoseStateOrNextStateIsBeyondDisM) {
+  const std::shared_ptr<const OodDetector> detector = FitNormalDetector();
+  SynthesisOptions options;
+  options.sampling_steps = 4;
+  options.dis_m = 1.0;
+  options.states_per_job = 16;
+  options.noises_per_state = 4;
+  auto synth = Synthesizer::Create(MakeModel(Direction::kTransition), detector, nullptr, options);
+  ASSERT_TRUE(synth.ok()) << synth.status();
+  auto batch = (*synth)->RunJob(3, 0, nullptr);
+  ASSERT_TRUE(batch.ok()) << batch.status();
+  int64_t dropped = 0;
+  for (const TrajectoryRecord& t : batch->trajectories) {
+    if (t.length == 0) {
+      ++dropped;
+      EXPECT_GT(t.cut_distance, options.dis_m);
+      continue;
+    }
+    EXPECT_EQ(t.length, 1);
+    EXPECT_LE(detector->NormalizedDistance(batch->observations.row(t.first_transition)),
+              options.dis_m);
+    EXPECT_LE(detector->NormalizedDistance(batch->next_observations.row(t.first_transition)),
+              options.dis_m);
+  }
+  EXPECT_GT(dropped, 0);
 }
 
 }  // namespace
