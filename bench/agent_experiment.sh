@@ -246,6 +246,8 @@ for env in envs:
             base = finals(env, algo, "none")
             if cond == "none" or not base:
                 row += " |"
+            elif len(f) < 2 or len(base) < 2:  # one seed: no interval to speak of
+                row += f" {mean(f) - mean(base):+.1f} [n/a, one seed] |"
             else:
                 lo, hi = bootstrap_diff(f, base)
                 row += f" {mean(f) - mean(base):+.1f} [{lo:+.1f}, {hi:+.1f}] |"

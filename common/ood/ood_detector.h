@@ -81,12 +81,8 @@ class ClusterMahalanobis {
 
 struct OodOptions {
   // Feature map kind: "raw" (whitened raw states, default) or "contrastive" (learned encoder).
-  //
-  // The default is "raw", not the design's "contrastive": measured on maze2d-umaze (150k steps,
-  // 32 clusters) the learned encoder keeps held-out states in (≥ 99.9%) but scores only 50–73% of
-  // in-wall states above 1.5 against the 95% target, because a smooth encoder maps a wall state
-  // next to the free space beside it; whitened raw states reach 97.6% (70–98% across dataset
-  // seeds, median ~91%). See tests/common/ood/ood_detector_test.cc and docs/results.md.
+  // The default differs from the design's "contrastive" because the learned encoder misses most
+  // in-wall states on Maze2D (docs/results.md, "OOD detector on maze2d-umaze").
   std::string features = kRawFeatures;
   // k of k-means; must be >= 1 and <= the number of dataset states. k-means may return fewer
   // centres when D has fewer distinct feature vectors (see kmeans.h); clusters() tells.
