@@ -130,8 +130,8 @@ class OodDetector {
   [[nodiscard]] static absl::StatusOr<std::unique_ptr<OodDetector>> Load(const std::string& path,
                                                                          int64_t obs_dim);
 
-  // Writes the file described above to `path` (replaced if present). INTERNAL naming the path on
-  // an I/O failure.
+  // Writes the file described above to `path` (replaced if present, fsync'd). An error naming the
+  // path, with its errno's code, on an I/O failure.
   [[nodiscard]] absl::Status Save(const std::string& path) const;
   // The bytes Save writes.
   std::string Serialize() const;

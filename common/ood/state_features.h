@@ -76,7 +76,8 @@ class StateFeatureMap {
 
   // The self-describing byte string described above.
   virtual std::string Serialize() const = 0;
-  // Writes Serialize() to `path` (replacing it). INTERNAL naming the path on an I/O failure.
+  // Writes Serialize() to `path` (replacing it, fsync'd). An error naming the path, with its
+  // errno's code, on an I/O failure.
   [[nodiscard]] absl::Status SaveToFile(const std::string& path) const;
 };
 
