@@ -19,11 +19,12 @@ absl::Status CheckInitialStates(const v1::InitialStates& s, int64_t obs_dim) {
     return absl::InvalidArgumentError(absl::StrCat("initial_states.obs_dim is ", s.obs_dim(),
                                                    ", the model's obs_dim is ", obs_dim));
   }
-  if (s.values_size() != s.rows() * s.obs_dim()) {
+  // rows · obs_dim compared without forming a product that could wrap: obs_dim >= 1 here (the
+  // model's), and values_size() fits an int.
+  if (s.rows() > s.values_size() / obs_dim || s.values_size() != s.rows() * obs_dim) {
     return absl::InvalidArgumentError(absl::StrCat("initial_states.values has ", s.values_size(),
-                                                   " values, expected rows · "
-                                                   "obs_dim = ",
-                                                   s.rows() * s.obs_dim()));
+                                                   " values, expected rows · obs_dim = ", s.rows(),
+                                                   " · ", obs_dim));
   }
   for (int i = 0; i < s.values_size(); ++i) {
     if (!std::isfinite(s.values(i))) {
@@ -43,15 +44,16 @@ absl::Status CheckInitialStates(const v1::InitialStates& s, int64_t obs_dim) {
 
 absl::StatusOr<RequestSpec> MakeRequestSpec(const v1::SynthesizeRequest& request,
                                             const ModelEntry& model) {
-  if (request.num_transitions() <= 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("num_transitions must be > 0, got ", request.num_transitions()));
+  if (request.num_transitions() <= 0 || request.num_transitions() > kMaxTransitions) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "num_transitions must be in [1, ", kMaxTransitions, "], got ", request.num_transitions()));
   }
   const SynthesisOptions options = FromWireOptions(request.options());
   if (absl::Status status = ValidateSynthesisOptions(options); !status.ok()) {
     return absl::InvalidArgumentError(absl::StrCat("options: ", status.message()));
   }
-  if (options.states_per_job * options.noises_per_state > kMaxWindowsPerJob) {
+  // Both are >= 1 (validated above); the division keeps the product from wrapping.
+  if (options.states_per_job > kMaxWindowsPerJob / options.noises_per_state) {
     return absl::InvalidArgumentError(
         absl::StrCat("options: states_per_job · noises_per_state must be <= ", kMaxWindowsPerJob,
                      ", got ", options.states_per_job, " · ", options.noises_per_state));

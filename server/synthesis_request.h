@@ -15,7 +15,8 @@
 namespace rtdiff::server {
 
 // Limits that keep one job within what a worker can hold and one result within a few messages.
-inline constexpr int64_t kMaxWindowsPerJob = 16384;  // states_per_job · noises_per_state
+inline constexpr int64_t kMaxWindowsPerJob = 16384;           // states_per_job · noises_per_state
+inline constexpr int64_t kMaxTransitions = int64_t{1} << 36;  // per request (~6.9e10)
 inline constexpr int64_t kMaxSamplingSteps = 10000;
 
 // Checks, in this order:

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 
 namespace rtdiff::server {
 namespace {
@@ -119,6 +120,34 @@ TEST_F(SynthesisRequestTest, ChecksInitialStatesAgainstTheModel) {
   EXPECT_EQ(spec->initial_states->values_size(), 4);
   s->set_rows(0);
   ExpectInvalid("initial_states.rows");
+}
+
+// Products of client-supplied int64s must not wrap into values that pass (issue 13): each crafted
+// request below would pass a check that multiplies.
+TEST_F(SynthesisRequestTest, CraftedSizesThatWouldOverflowAreRefused) {
+  model_.info.set_obs_dim(4);
+  v1::InitialStates* s = request_.mutable_initial_states();
+  s->set_obs_dim(4);
+  // rows · 4 = 2^64 wraps to 0: with no values a multiplying check would pass.
+  s->set_rows(int64_t{1} << 62);
+  ExpectInvalid("initial_states.values");
+  // rows · 4 = 2^64 + 4 wraps to 4, the number of values sent.
+  s->set_rows((int64_t{1} << 62) + 1);
+  for (float v : {1.0f, 2.0f, 3.0f, 4.0f}) s->add_values(v);
+  ExpectInvalid("initial_states.values");
+  request_.clear_initial_states();
+
+  // 2^32 · 2^32 wraps to 0, which is <= the window limit.
+  request_.mutable_options()->set_states_per_job(int64_t{1} << 32);
+  request_.mutable_options()->set_noises_per_state(int64_t{1} << 32);
+  ExpectInvalid("states_per_job · noises_per_state");
+  request_.mutable_options()->clear_states_per_job();
+  request_.mutable_options()->clear_noises_per_state();
+
+  request_.set_num_transitions(std::numeric_limits<int64_t>::max());
+  ExpectInvalid("num_transitions");
+  request_.set_num_transitions(kMaxTransitions);
+  EXPECT_TRUE(Check().ok()) << Check();
 }
 
 }  // namespace
