@@ -7,8 +7,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BUILD_DIR="${1:-build-thread-safety}"
+mkdir -p "$BUILD_DIR"
 cmake -S . -B "$BUILD_DIR" -DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_C_COMPILER=clang-14 \
-  -DRTDIFF_BUILD_TESTS=OFF -DCMAKE_CXX_FLAGS="-Werror=thread-safety" > "$BUILD_DIR.configure.log"
+  -DRTDIFF_BUILD_TESTS=OFF -DCMAKE_CXX_FLAGS="-Werror=thread-safety" > "$BUILD_DIR/configure.log" ||
+  { cat "$BUILD_DIR/configure.log" >&2; exit 1; }
 cmake --build "$BUILD_DIR" -j"$(nproc)" --target rtdiff_proto
 files=$(grep -l -E 'ABSL_(GUARDED_BY|EXCLUSIVE_LOCKS_REQUIRED|LOCKS_EXCLUDED)' server/*.cc server/*.h \
   worker/*.cc worker/*.h | sed -E 's/\.h$/.cc/' | sort -u)
