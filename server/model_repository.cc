@@ -114,23 +114,26 @@ void ModelRepository::RequestRescan() {
 }
 
 void ModelRepository::ScanLoop() {
+  // Paced by the last attempt as well as the last successful scan, so an unreadable root is
+  // retried at the same pace instead of in a tight loop.
+  absl::Time last_attempt = absl::InfinitePast();
   while (true) {
     {
       absl::MutexLock lock(&wake_mu_);
       const auto woken = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(wake_mu_) {
         return stopping_ || rescan_requested_;
       };
+      const absl::Time last = std::max(LastScan(), last_attempt);
       // Unasked, a scan every background_interval; asked, one once min_rescan_interval has
       // passed since the last scan.
-      wake_mu_.AwaitWithDeadline(absl::Condition(&woken),
-                                 LastScan() + options_.background_interval);
+      wake_mu_.AwaitWithDeadline(absl::Condition(&woken), last + options_.background_interval);
       if (stopping_) return;
-      wake_mu_.AwaitWithDeadline(absl::Condition(&stopping_),
-                                 LastScan() + options_.min_rescan_interval);
+      wake_mu_.AwaitWithDeadline(absl::Condition(&stopping_), last + options_.min_rescan_interval);
       if (stopping_) return;
       rescan_requested_ = false;
     }
     absl::MutexLock scan(&scan_mu_);
+    last_attempt = absl::Now();
     if (absl::Status status = RescanLocked(); !status.ok()) {
       spdlog::error("model repository: rescan failed: {}", status.ToString());
     }
