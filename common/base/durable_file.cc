@@ -64,4 +64,23 @@ absl::StatusOr<std::string> ReadFileBytes(const std::string& path) {
   return std::move(buffer).str();
 }
 
+absl::Status FileOps::WriteFile(const std::string& path, const std::string& bytes) const {
+  return WriteFileDurably(path, bytes);
+}
+
+absl::Status FileOps::Sync(const std::string& path, bool directory) const {
+  return SyncPath(path, directory);
+}
+
+std::error_code FileOps::Rename(const std::string& from, const std::string& to) const {
+  std::error_code ec;
+  std::filesystem::rename(from, to, ec);
+  return ec;
+}
+
+const FileOps& DefaultFileOps() {
+  static const FileOps* const ops = new FileOps();
+  return *ops;
+}
+
 }  // namespace rtdiff

@@ -6,6 +6,7 @@
 #define RTDIFF_COMMON_BASE_DURABLE_FILE_H_
 
 #include <string>
+#include <system_error>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -22,6 +23,24 @@ absl::Status IoError(const std::string& path, const std::string& what, int err);
 // The whole file; NOT_FOUND naming `path` when it does not exist, FAILED_PRECONDITION when it
 // cannot be opened or read.
 [[nodiscard]] absl::StatusOr<std::string> ReadFileBytes(const std::string& path);
+
+// The filesystem steps of a durable save (the checkpoint writer's), behind one seam so a test can
+// fail any single step and check the rollback. Every method does the real thing by default; a test
+// overrides the one it fails. Thread-safety: DefaultFileOps() is stateless and shareable.
+class FileOps {
+ public:
+  virtual ~FileOps() = default;
+  // WriteFileDurably.
+  [[nodiscard]] virtual absl::Status WriteFile(const std::string& path,
+                                               const std::string& bytes) const;
+  // SyncPath.
+  [[nodiscard]] virtual absl::Status Sync(const std::string& path, bool directory) const;
+  // rename(2) of a file or directory; the errno as an error_code (EEXIST / ENOTEMPTY when `to` is
+  // a non-empty directory).
+  [[nodiscard]] virtual std::error_code Rename(const std::string& from,
+                                               const std::string& to) const;
+};
+const FileOps& DefaultFileOps();
 
 }  // namespace rtdiff
 

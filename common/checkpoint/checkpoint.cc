@@ -76,17 +76,18 @@ absl::Status CheckPool(const DiffusionModel& model, const StatePool& pool) {
 // Writes every file into `temp` (an existing, empty directory).
 absl::Status WriteContents(const fs::path& temp, const DiffusionModel& model,
                            const TrainSummary& summary, const StatePool& pool,
-                           const std::vector<CheckpointExtraFile>& extra_files) {
+                           const std::vector<CheckpointExtraFile>& extra_files,
+                           const FileOps& ops) {
   const std::string weights_path = PathIn(temp, kWeightsFile);
   RTDIFF_RETURN_IF_ERROR(model.SaveWeights(weights_path));
-  RTDIFF_RETURN_IF_ERROR(SyncPath(weights_path, /*directory=*/false));
-  RTDIFF_RETURN_IF_ERROR(WriteFileDurably(PathIn(temp, kStatePoolFile), EncodeStatePool(pool)));
+  RTDIFF_RETURN_IF_ERROR(ops.Sync(weights_path, /*directory=*/false));
+  RTDIFF_RETURN_IF_ERROR(ops.WriteFile(PathIn(temp, kStatePoolFile), EncodeStatePool(pool)));
   RTDIFF_RETURN_IF_ERROR(
-      WriteFileDurably(PathIn(temp, kLossLogFile), EncodeLossLog(summary.loss_log)));
+      ops.WriteFile(PathIn(temp, kLossLogFile), EncodeLossLog(summary.loss_log)));
 
   std::vector<std::string> names = {kWeightsFile, kStatePoolFile, kLossLogFile};
   for (const CheckpointExtraFile& extra : extra_files) {
-    RTDIFF_RETURN_IF_ERROR(WriteFileDurably(PathIn(temp, extra.name), extra.contents));
+    RTDIFF_RETURN_IF_ERROR(ops.WriteFile(PathIn(temp, extra.name), extra.contents));
     names.push_back(extra.name);
   }
   std::map<std::string, CheckpointFileEntry> files;
@@ -98,26 +99,38 @@ absl::Status WriteContents(const fs::path& temp, const DiffusionModel& model,
     entry.bytes = static_cast<int64_t>(fs::file_size(path, ec));
     if (ec) return IoError(path, "cannot read its size", ec.value());
   }
-  RTDIFF_RETURN_IF_ERROR(WriteFileDurably(
+  RTDIFF_RETURN_IF_ERROR(ops.WriteFile(
       PathIn(temp, kManifestFile),
       ManifestText(model.spec(), model.normalizer().stats(), summary, pool.states.rows, files)));
-  return SyncPath(temp.string(), /*directory=*/true);
+  return ops.Sync(temp.string(), /*directory=*/true);
 }
 
 // Renames `temp` to `target`, moving an existing `target` aside first and deleting it after.
-absl::Status Install(const fs::path& temp, const fs::path& target, bool replace) {
+absl::Status Install(const fs::path& temp, const fs::path& target, bool replace,
+                     const FileOps& ops) {
   std::error_code ec;
   fs::path old;
   if (replace) {
     old = target.parent_path() /
           absl::StrCat(".", target.filename().string(), ".old-", UniqueSuffix());
-    fs::rename(target, old, ec);
+    ec = ops.Rename(target, old);
     if (ec) return IoError(target.string(), "cannot move the old checkpoint aside", ec.value());
   }
-  fs::rename(temp, target, ec);
+  ec = ops.Rename(temp, target);
   if (ec) {
     const int err = ec.value();
-    if (replace) fs::rename(old, target, ec);  // put the old checkpoint back
+    if (replace) {
+      // Put the old checkpoint back. If even that fails, say where it is: nothing is deleted.
+      ec = ops.Rename(old, target);
+      if (ec) {
+        return IoError(
+            target.string(),
+            absl::StrCat("cannot rename the new checkpoint into place (",
+                         std::generic_category().message(err),
+                         ") nor the old one back; the old checkpoint is at ", old.string()),
+            ec.value());
+      }
+    }
     if (err == EEXIST || err == ENOTEMPTY) {
       return absl::AlreadyExistsError(absl::StrCat(
           target.string(), ": appeared while saving; set option `overwrite` to replace it"));
@@ -127,7 +140,7 @@ absl::Status Install(const fs::path& temp, const fs::path& target, bool replace)
   // The new checkpoint is in place: from here on, failures are not the caller's to handle.
   if (replace) fs::remove_all(old, ec);
   const fs::path parent = target.parent_path();
-  SyncPath(parent.empty() ? "." : parent.string(), /*directory=*/true).IgnoreError();
+  ops.Sync(parent.empty() ? "." : parent.string(), /*directory=*/true).IgnoreError();
   return absl::OkStatus();
 }
 
@@ -135,7 +148,8 @@ absl::Status Install(const fs::path& temp, const fs::path& target, bool replace)
 
 absl::Status SaveCheckpoint(const std::string& dir, const DiffusionModel& model,
                             const TrainSummary& summary, const StatePool& pool, bool overwrite,
-                            const std::vector<CheckpointExtraFile>& extra_files) {
+                            const std::vector<CheckpointExtraFile>& extra_files,
+                            const FileOps& file_ops) {
   std::vector<std::string> seen = {kManifestFile, kWeightsFile, kStatePoolFile, kLossLogFile};
   for (const CheckpointExtraFile& extra : extra_files) {
     const bool plain = !extra.name.empty() && extra.name.find('/') == std::string::npos &&
@@ -182,8 +196,8 @@ absl::Status SaveCheckpoint(const std::string& dir, const DiffusionModel& model,
     status =
         IoError(temp.string(), "cannot create a temporary directory", ec ? ec.value() : EEXIST);
   } else {
-    status = WriteContents(temp, model, summary, pool, extra_files);
-    if (status.ok()) status = Install(temp, target, exists);
+    status = WriteContents(temp, model, summary, pool, extra_files, file_ops);
+    if (status.ok()) status = Install(temp, target, exists, file_ops);
   }
   if (!status.ok()) {
     fs::remove_all(temp, ec);

@@ -32,6 +32,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "common/base/durable_file.h"
 #include "common/checkpoint/checkpoint_manifest.h"
 #include "common/diffusion/diffusion_model.h"
 #include "common/model/train_summary.h"
@@ -64,10 +65,14 @@ struct Checkpoint {
 // Floats round-trip exactly: Sample() of the loaded model equals the saved one's bit for bit.
 // `extra_files` are stored beside the others and listed in `files` (INVALID_ARGUMENT when a name
 // is not a plain file name, repeats, or is one of the standard files).
+// Every write, fsync and rename goes through `file_ops` (tests fail one step to check that the
+// temp directory is removed and a replaced checkpoint is put back). A failure after the new
+// checkpoint is in place (deleting the old one, the parent's fsync) is not reported.
 [[nodiscard]] absl::Status SaveCheckpoint(const std::string& dir, const DiffusionModel& model,
                                           const TrainSummary& summary, const StatePool& pool,
                                           bool overwrite,
-                                          const std::vector<CheckpointExtraFile>& extra_files = {});
+                                          const std::vector<CheckpointExtraFile>& extra_files = {},
+                                          const FileOps& file_ops = DefaultFileOps());
 
 // Verifies `dir` (as VerifyCheckpoint does), then loads the weights (checking every tensor's shape
 // against the manifest's dims), the state pool and the loss log. The errors are those listed at

@@ -8,11 +8,13 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "common/base/durable_file.h"
 #include "common/base/sha256.h"
 
 namespace rtdiff {
@@ -473,6 +475,130 @@ TEST_F(CheckpointTest, FailedSaveLeavesNothingBehind) {
   EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(status.message().find("obs_dim"), absl::string_view::npos) << status;
   EXPECT_TRUE(RootEntries().empty());
+}
+
+// Fails exactly one step of a save (the `fail_at`-th call, from 0, of one kind) and counts every
+// call, so a test can walk through every step a save takes.
+class FailingFileOps : public FileOps {
+ public:
+  enum class Kind { kWrite, kSync, kRename };
+  FailingFileOps(Kind kind, int fail_at) : kind_(kind), fail_at_(fail_at) {}
+
+  absl::Status WriteFile(const std::string& path, const std::string& bytes) const override {
+    if (Fails(Kind::kWrite)) return absl::InternalError(path + ": injected write failure");
+    return FileOps::WriteFile(path, bytes);
+  }
+  absl::Status Sync(const std::string& path, bool directory) const override {
+    if (Fails(Kind::kSync)) return absl::InternalError(path + ": injected fsync failure");
+    return FileOps::Sync(path, directory);
+  }
+  std::error_code Rename(const std::string& from, const std::string& to) const override {
+    if (Fails(Kind::kRename)) return std::make_error_code(std::errc::io_error);
+    return FileOps::Rename(from, to);
+  }
+  int calls(Kind kind) const { return counts_[static_cast<int>(kind)]; }
+
+ private:
+  bool Fails(Kind kind) const {
+    const int call = counts_[static_cast<int>(kind)]++;
+    return kind == kind_ && call == fail_at_;
+  }
+  Kind kind_;
+  int fail_at_;
+  mutable int counts_[3] = {0, 0, 0};
+};
+
+using Kind = FailingFileOps::Kind;
+constexpr Kind kKinds[] = {Kind::kWrite, Kind::kSync, Kind::kRename};
+
+std::map<std::string, std::string> DirectoryBytes(const fs::path& dir) {
+  std::map<std::string, std::string> files;
+  for (const auto& e : fs::directory_iterator(dir)) files[e.path().filename()] = ReadText(e.path());
+  return files;
+}
+
+TEST_F(CheckpointTest, EveryFailedStepOfANewSaveLeavesNothingBehind) {
+  dir_ = (root_ / "repo" / "umaze" / "ckpt").string();
+  const FailingFileOps counter(Kind::kWrite, /*fail_at=*/-1);
+  ASSERT_TRUE(SaveCheckpoint(dir_, *model_, summary_, pool_, false, {}, counter).ok());
+  fs::remove_all(root_ / "repo");
+  // Three files written, weights + temp dir + parent synced, one rename: the walk below covers
+  // each of them, and would miss a step the writer stops routing through FileOps.
+  EXPECT_EQ(counter.calls(Kind::kWrite), 3);
+  EXPECT_EQ(counter.calls(Kind::kSync), 3);
+  EXPECT_EQ(counter.calls(Kind::kRename), 1);
+
+  for (const Kind kind : kKinds) {
+    for (int i = 0; i < counter.calls(kind); ++i) {
+      SCOPED_TRACE(::testing::Message() << "kind " << static_cast<int>(kind) << " call " << i);
+      const FailingFileOps ops(kind, i);
+      const absl::Status status = SaveCheckpoint(dir_, *model_, summary_, pool_, false, {}, ops);
+      if (kind == Kind::kSync && i == counter.calls(kind) - 1) {
+        // The parent's fsync after the rename: the checkpoint is in place, nothing to undo.
+        EXPECT_TRUE(status.ok()) << status;
+        EXPECT_TRUE(LoadCheckpoint(dir_).ok());
+        fs::remove_all(root_ / "repo");
+        continue;
+      }
+      EXPECT_FALSE(status.ok());
+      EXPECT_NE(status.message().find(root_.string()), absl::string_view::npos) << status;
+      EXPECT_TRUE(RootEntries().empty()) << "left behind: " << RootEntries().front();
+    }
+  }
+}
+
+TEST_F(CheckpointTest, EveryFailedStepOfAnOverwriteKeepsTheOldCheckpointByteForByte) {
+  ASSERT_TRUE(Save().ok());
+  const std::map<std::string, std::string> before = DirectoryBytes(dir_);
+  summary_.steps_done = 250;  // so the new checkpoint's manifest differs from the old one's
+  const FailingFileOps counter(Kind::kWrite, /*fail_at=*/-1);
+  ASSERT_TRUE(SaveCheckpoint(dir_, *model_, summary_, pool_, true, {}, counter).ok());
+  ASSERT_NE(DirectoryBytes(dir_), before);
+  EXPECT_EQ(counter.calls(Kind::kRename), 2);  // the old one aside, the new one into place
+
+  for (const Kind kind : kKinds) {
+    for (int i = 0; i < counter.calls(kind); ++i) {
+      SCOPED_TRACE(::testing::Message() << "kind " << static_cast<int>(kind) << " call " << i);
+      fs::remove_all(root_);
+      fs::create_directories(root_);
+      summary_.steps_done = 200;
+      ASSERT_TRUE(Save().ok());
+      summary_.steps_done = 250;
+      const FailingFileOps ops(kind, i);
+      const absl::Status status = SaveCheckpoint(dir_, *model_, summary_, pool_, true, {}, ops);
+      EXPECT_EQ(RootEntries(), std::vector<std::string>{"ckpt"});
+      if (kind == Kind::kSync && i == counter.calls(kind) - 1) {
+        EXPECT_TRUE(status.ok()) << status;
+        EXPECT_EQ(LoadCheckpoint(dir_).value().summary.steps_done, 250);
+        continue;
+      }
+      EXPECT_FALSE(status.ok());
+      EXPECT_EQ(DirectoryBytes(dir_), before);
+      EXPECT_TRUE(LoadCheckpoint(dir_).ok());
+    }
+  }
+}
+
+TEST_F(CheckpointTest, WhenTheOldCheckpointCannotBePutBackTheErrorSaysWhereItIs) {
+  ASSERT_TRUE(Save().ok());
+  const std::map<std::string, std::string> before = DirectoryBytes(dir_);
+  // Renames: 0 moves the old one aside (succeeds), 1 moves the new one in, 2 moves the old one
+  // back. Failing 1 and 2 needs both to fail: fail from call 1 on.
+  class FailAfterFirstRename : public FileOps {
+    std::error_code Rename(const std::string& from, const std::string& to) const override {
+      if (renames_++ >= 1) return std::make_error_code(std::errc::io_error);
+      return FileOps::Rename(from, to);
+    }
+    mutable int renames_ = 0;
+  } ops;
+  const absl::Status status = SaveCheckpoint(dir_, *model_, summary_, pool_, true, {}, ops);
+  ASSERT_FALSE(status.ok());
+  const size_t at = status.message().find("the old checkpoint is at ");
+  ASSERT_NE(at, absl::string_view::npos) << status;
+  const std::string old(status.message().substr(at + std::strlen("the old checkpoint is at ")));
+  const std::string old_dir = old.substr(0, old.find(':'));
+  EXPECT_EQ(DirectoryBytes(old_dir), before) << status;
+  EXPECT_FALSE(fs::exists(dir_));
 }
 
 TEST_F(CheckpointTest, NonFiniteTrainingLossesRoundTrip) {
