@@ -117,10 +117,19 @@ absl::StatusOr<RemoteSynthesisSummary> SynthesisClient::Synthesize(
       impl_->stub->Synthesize(&context, wire);
   v1::SynthesizeResponse response;
   int64_t received = 0;
+  int64_t stream_obs_dim = 0, stream_action_dim = 0;  // the first batch's; later ones must agree
+  bool have_dims = false;
   bool have_summary = false;
   RemoteSynthesisSummary summary;
   absl::Status callback_status;
+  // A stream the client cannot trust (malformed, out of order, longer than asked, data after the
+  // summary) is DATA_LOSS: the rows handed to on_batch so far are the only ones it will see.
   while (reader->Read(&response)) {
+    if (have_summary) {
+      callback_status = absl::DataLossError("the server sent data after the summary");
+      context.TryCancel();
+      break;
+    }
     if (response.has_summary()) {
       const v1::SynthesisSummary& s = response.summary();
       summary.transitions = s.transitions();
@@ -135,7 +144,19 @@ absl::StatusOr<RemoteSynthesisSummary> SynthesisClient::Synthesize(
       continue;
     }
     TransitionBatch run;
+    if (have_dims) run = TransitionBatch::Empty(stream_obs_dim, stream_action_dim);
     callback_status = AppendWireBatch(response.batch(), received, &run);
+    if (!callback_status.ok()) {
+      callback_status = absl::DataLossError(
+          absl::StrCat("malformed stream from the server: ", callback_status.message()));
+    } else if (run.size() > request.num_transitions - received) {
+      callback_status = absl::DataLossError(
+          absl::StrCat("the server sent more than the ", request.num_transitions,
+                       " transitions asked for (", received + run.size(), " so far)"));
+    }
+    stream_obs_dim = run.observations.cols;
+    stream_action_dim = run.actions.cols;
+    have_dims = true;
     if (callback_status.ok() && on_batch) callback_status = on_batch(run, received);
     if (!callback_status.ok()) {
       context.TryCancel();

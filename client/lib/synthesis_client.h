@@ -56,10 +56,14 @@ class SynthesisClient {
   [[nodiscard]] absl::StatusOr<RemoteModelInfo> GetModel(
       const std::string& model, std::chrono::milliseconds deadline = std::chrono::seconds(30));
 
-  // Streams a request. `on_batch` receives consecutive runs of transitions in stream order (their
-  // TrajectoryRecord.first_transition fields are stream positions); returning an error cancels the
+  // Streams a request. `on_batch` receives consecutive runs of transitions in stream order with
+  // the stream position of each run's first row (a run's TrajectoryRecord.first_transition fields
+  // index the run's rows, as in any TransitionBatch); returning an error cancels the
   // request. `cancel` (optional) cancels it when it becomes true. On success returns the summary;
-  // the stream is checked to hold exactly num_transitions transitions in order.
+  // the stream is checked to hold exactly num_transitions transitions in order. A stream that
+  // breaks that contract (malformed or out-of-order batches, dims that change, more rows than
+  // asked, no summary or one that disagrees, data after it) is DATA_LOSS, and on_batch never sees
+  // a row past num_transitions. The server's own errors keep its code and message.
   [[nodiscard]] absl::StatusOr<RemoteSynthesisSummary> Synthesize(
       const RemoteSynthesisRequest& request,
       const std::function<absl::Status(const TransitionBatch& run, int64_t stream_offset)>&

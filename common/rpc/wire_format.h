@@ -31,7 +31,8 @@ std::vector<v1::TransitionBatch> ToWireBatches(const TransitionBatch& batch, int
 
 // Appends a wire batch to `batch`. INVALID_ARGUMENT naming the field when array sizes disagree
 // with rows and dims, or rows do not continue `batch` (first_transition != stream_offset +
-// batch.size()).
+// batch.size()). Trajectory.first_transition (a stream position on the wire) becomes an index
+// into `batch`'s rows.
 [[nodiscard]] absl::Status AppendWireBatch(const v1::TransitionBatch& wire, int64_t stream_offset,
                                            TransitionBatch* batch);
 
