@@ -63,7 +63,8 @@ class DiffusionModel {
   // The denoiser's weights (EMA weights after training) in LibTorch's archive format.
   [[nodiscard]] absl::Status SaveWeights(const std::string& path) const;
   // Loads weights saved by SaveWeights into this model. FAILED_PRECONDITION naming `path` when the
-  // file is unreadable or a tensor is missing or has a shape other than this spec's.
+  // file is unreadable or a tensor is missing or has a shape other than this spec's; the model's
+  // weights are then unspecified and it should be discarded (LoadCheckpoint does).
   [[nodiscard]] absl::Status LoadWeights(const std::string& path);
 
  private:

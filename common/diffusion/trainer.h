@@ -40,7 +40,8 @@ struct TrainOptions {
   uint64_t seed = 0;             // weights, batches and noise
   int64_t loss_log_every = 100;  // one LossRecord per this many steps (mean loss), or
                                  // per steps/10 when that is smaller
-  // Called every `progress_every` steps with (step, steps, mean loss since the last call).
+  // Called every `progress_every` steps and after the last one with (step, steps, mean loss since
+  // the last call).
   std::function<void(int64_t, int64_t, double)> progress;
   int64_t progress_every = 10;
   // When it becomes true, training stops after the current step; the result is marked partial.
