@@ -6,3 +6,6 @@ rtdiff_cc_library(NAME rtdiff_test_support
 # Running the built `rtdiff` binary from CLI tests.
 rtdiff_cc_library(NAME rtdiff_cli_runner SRCS cli_runner.cc)
 target_compile_definitions(rtdiff_cli_runner PRIVATE RTDIFF_CLI_BINARY="$<TARGET_FILE:rtdiff>")
+
+# Valid model inputs for tests that build an untrained DiffusionModel.
+rtdiff_cc_library(NAME rtdiff_model_fixtures SRCS model_fixtures.cc PUBLIC_DEPS rtdiff::model)

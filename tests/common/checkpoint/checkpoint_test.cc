@@ -16,6 +16,7 @@
 
 #include "common/base/durable_file.h"
 #include "common/base/sha256.h"
+#include "tests/support/model_fixtures.h"
 
 namespace rtdiff {
 namespace {
@@ -77,7 +78,7 @@ class CheckpointTest : public ::testing::Test {
     spec.edm.s_churn = 40.5;  // not the default, so the round trip is seen
     spec.edm.sampling_steps = 8;
     absl::StatusOr<std::unique_ptr<DiffusionModel>> model =
-        DiffusionModel::Create(spec, Stats(), /*init_seed=*/11);
+        DiffusionModel::Create(spec, testing::Maze2dNormalizerStats(), /*init_seed=*/11);
     ASSERT_TRUE(model.ok()) << model.status();
     model_ = std::move(model).value();
 
@@ -109,21 +110,6 @@ class CheckpointTest : public ::testing::Test {
     pool_ = BuildStatePool(data);
   }
   void TearDown() override { fs::remove_all(root_); }
-
-  static NormalizerStats Stats() {
-    NormalizerStats s;
-    s.obs_mean = {1.5f, 2.25f, 0.01f, -0.02f};
-    s.obs_std = {0.7f, 0.9f, 1.3f, 1.1f};
-    s.action_mean = {0.05f, -0.1f};
-    s.action_std = {0.6f, 0.55f};
-    s.reward_mean = 0.3f;
-    s.reward_std = 0.45f;
-    s.terminal_mean = 0.05f;
-    s.terminal_std = 0.2179f;
-    s.delta_mean = {0.001f, -0.002f, 0.0f, 0.01f};
-    s.delta_std = {0.03f, 0.031f, 0.2f, 0.21f};
-    return s;
-  }
 
   absl::Status Save(bool overwrite = false) {
     return SaveCheckpoint(dir_, *model_, summary_, pool_, overwrite);
@@ -180,9 +166,9 @@ TEST_F(CheckpointTest, LoadedModelSamplesBitIdenticallyAndRestoresEverything) {
   EXPECT_EQ(spec.edm.s_churn, 40.5);
   EXPECT_EQ(spec.edm.sampling_steps, 8);
   const NormalizerStats& stats = ckpt->model->normalizer().stats();
-  EXPECT_EQ(stats.obs_std, Stats().obs_std);
-  EXPECT_EQ(stats.action_mean, Stats().action_mean);
-  EXPECT_EQ(stats.terminal_std, Stats().terminal_std);
+  EXPECT_EQ(stats.obs_std, testing::Maze2dNormalizerStats().obs_std);
+  EXPECT_EQ(stats.action_mean, testing::Maze2dNormalizerStats().action_mean);
+  EXPECT_EQ(stats.terminal_std, testing::Maze2dNormalizerStats().terminal_std);
 
   const TrainSummary& s = ckpt->summary;
   EXPECT_EQ(s.steps_requested, 300);
@@ -261,7 +247,7 @@ TEST_F(CheckpointTest, SchemaOneCheckpointLoadsAsAbsoluteStatesAndSamplesAsBefor
   // A checkpoint as schema 1 wrote it: absolute states, reward weight 1, no encoding recorded.
   ModelSpec spec = model_->spec();
   spec.encoding = kLegacyWindowEncoding;
-  NormalizerStats stats = Stats();
+  NormalizerStats stats = testing::Maze2dNormalizerStats();
   stats.delta_mean.clear();
   stats.delta_std.clear();
   absl::StatusOr<std::unique_ptr<DiffusionModel>> legacy =
@@ -615,7 +601,8 @@ TEST_F(CheckpointTest, NonFiniteTrainingLossesRoundTrip) {
 TEST_F(CheckpointTest, UnconditionalTransitionModelRoundTrips) {
   ModelSpec spec = model_->spec();
   spec.layout = {Direction::kTransition, 4, 2, 0};
-  absl::StatusOr<std::unique_ptr<DiffusionModel>> model = DiffusionModel::Create(spec, Stats(), 5);
+  absl::StatusOr<std::unique_ptr<DiffusionModel>> model =
+      DiffusionModel::Create(spec, testing::Maze2dNormalizerStats(), 5);
   ASSERT_TRUE(model.ok()) << model.status();
   ASSERT_TRUE(SaveCheckpoint(dir_, **model, summary_, pool_, false).ok());
   absl::StatusOr<Checkpoint> ckpt = LoadCheckpoint(dir_);

@@ -17,27 +17,14 @@
 #include <utility>
 #include <vector>
 
+#include "tests/support/model_fixtures.h"
+
 namespace rtdiff {
 namespace {
 
 namespace fs = std::filesystem;
 
 constexpr int64_t kObsDim = 4, kActionDim = 2, kHorizon = 3;
-
-NormalizerStats Stats() {
-  NormalizerStats s;
-  s.obs_mean = {1.5f, 2.25f, 0.01f, -0.02f};
-  s.obs_std = {0.7f, 0.9f, 1.3f, 1.1f};
-  s.action_mean = {0.05f, -0.1f};
-  s.action_std = {0.6f, 0.55f};
-  s.reward_mean = 0.3f;
-  s.reward_std = 0.45f;
-  s.terminal_mean = 0.05f;
-  s.terminal_std = 0.2179f;
-  s.delta_mean = {0.001f, -0.002f, 0.0f, 0.01f};
-  s.delta_std = {0.03f, 0.031f, 0.2f, 0.21f};
-  return s;
-}
 
 ModelSpec Spec(Direction direction = Direction::kReverse, int64_t width = 32) {
   ModelSpec spec;
@@ -51,7 +38,7 @@ ModelSpec Spec(Direction direction = Direction::kReverse, int64_t width = 32) {
 }
 
 std::unique_ptr<DiffusionModel> Model(const ModelSpec& spec, uint64_t init_seed = 3) {
-  auto model = DiffusionModel::Create(spec, Stats(), init_seed);
+  auto model = DiffusionModel::Create(spec, testing::Maze2dNormalizerStats(), init_seed);
   EXPECT_TRUE(model.ok()) << model.status();
   return model.ok() ? std::move(model).value() : nullptr;
 }
@@ -77,17 +64,17 @@ bool BitEqual(const FloatMatrix& a, const FloatMatrix& b) {
 TEST(DiffusionModelTest, CreateRefusesAnInconsistentSpecOrStatisticsNamingTheField) {
   ModelSpec spec = Spec();
   spec.net.width = 0;
-  auto model = DiffusionModel::Create(spec, Stats(), 0);
+  auto model = DiffusionModel::Create(spec, testing::Maze2dNormalizerStats(), 0);
   EXPECT_EQ(model.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(model.status().message().find("width"), absl::string_view::npos) << model.status();
 
   spec = Spec(Direction::kTransition);
   spec.layout.horizon = 4;
-  model = DiffusionModel::Create(spec, Stats(), 0);
+  model = DiffusionModel::Create(spec, testing::Maze2dNormalizerStats(), 0);
   EXPECT_EQ(model.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(model.status().message().find("horizon"), absl::string_view::npos) << model.status();
 
-  NormalizerStats stats = Stats();
+  NormalizerStats stats = testing::Maze2dNormalizerStats();
   stats.obs_std.pop_back();  // 3 statistics for 4 state dimensions
   model = DiffusionModel::Create(Spec(), stats, 0);
   EXPECT_EQ(model.status().code(), absl::StatusCode::kInvalidArgument) << model.status();

@@ -115,62 +115,46 @@ TEST(TrainerTest, TransitionDirectionIgnoresTheHorizonAndUsesEveryTransition) {
 }
 
 TEST(TrainerTest, RejectsBadOptionsNamingThem) {
-  Dataset d;
-  d.observations = FloatMatrix(20, 2);
-  d.actions = FloatMatrix(20, 1);
-  d.rewards.assign(20, 0);
-  d.terminals.assign(20, 0);
-  d.timeouts.assign(20, 0);
-  TrainOptions options;
-  options.horizon = 4;
-  options.net.width = 8;
-  options.net.depth = 1;
-  options.steps = 2;
-  options.batch = 100;  // > 16 windows
+  const Dataset d = LineDataset();
+  TrainOptions options = Tiny();
+  options.batch = 100;  // > 34 windows
   auto r = TrainDiffusionModel(d, options);
-  ASSERT_FALSE(r.ok());
-  EXPECT_NE(r.status().message().find("batch 100 is larger than the dataset's 16"),
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find("batch 100 is larger than the dataset's 34"),
             std::string::npos)
-      << r.status().message();
-  options.batch = 4;
+      << r.status();
+  options = Tiny();
   options.net.width = 0;
   r = TrainDiffusionModel(d, options);
-  ASSERT_FALSE(r.ok());
-  EXPECT_NE(r.status().message().find("width"), std::string::npos);
-  options.net.width = 8;
-  options.horizon = 25;
+  EXPECT_NE(r.status().message().find("width"), std::string::npos) << r.status();
+  options = Tiny();
+  options.horizon = 30;  // the longest episode has 30 steps, a window needs 31
   r = TrainDiffusionModel(d, options);
-  ASSERT_FALSE(r.ok());
-  EXPECT_NE(r.status().message().find("horizon 25"), std::string::npos);
-  options.horizon = 4;
+  EXPECT_NE(r.status().message().find("horizon 30"), std::string::npos) << r.status();
+  options = Tiny();
   options.steps = 0;
-  EXPECT_FALSE(TrainDiffusionModel(d, options).ok());
+  r = TrainDiffusionModel(d, options);
+  EXPECT_NE(r.status().message().find("steps"), std::string::npos) << r.status();
+  options = Tiny();
+  options.lr = 0;
+  r = TrainDiffusionModel(d, options);
+  EXPECT_NE(r.status().message().find("lr"), std::string::npos) << r.status();
 }
 
 TEST(TrainerTest, StopFlagEndsTrainingEarlyAndMarksItPartial) {
-  Dataset d;
-  d.observations = FloatMatrix(40, 2);
-  d.actions = FloatMatrix(40, 1);
-  d.rewards.assign(40, 0);
-  d.terminals.assign(40, 0);
-  d.timeouts.assign(40, 0);
-  for (int t = 0; t < 40; ++t) d.observations.at(t, 0) = t;
   std::atomic<bool> stop{false};
-  TrainOptions options;
-  options.horizon = 2;
-  options.net.width = 8;
-  options.net.depth = 1;
+  TrainOptions options = Tiny();
   options.steps = 1000;
-  options.batch = 8;
   options.stop = &stop;
   options.progress_every = 1;
   options.progress = [&stop](int64_t step, int64_t, double) {
     if (step == 5) stop.store(true);
   };
-  auto r = TrainDiffusionModel(d, options);
+  auto r = TrainDiffusionModel(LineDataset(), options);
   ASSERT_TRUE(r.ok()) << r.status();
   EXPECT_TRUE(r->summary.partial);
   EXPECT_EQ(r->summary.steps_done, 6);
+  EXPECT_EQ(r->summary.steps_requested, 1000);
 }
 
 TEST(TrainerTest, EmaWarmsUpLikeEmaPytorch) {
