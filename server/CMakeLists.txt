@@ -3,9 +3,10 @@
 # health, reflection and Prometheus metrics. Torch-free: tests/server/coordinator_links_no_torch.sh.
 rtdiff_cc_library(NAME rtdiff_server
   SRCS model_repository.cc job_scheduler.cc worker_registry.cc synthesis_request.cc
-       synthesis_service.cc worker_gateway.cc metrics.cc
+       synthesis_service.cc worker_gateway.cc metrics.cc access_policy.cc
        coordinator.cc
-  PUBLIC_DEPS rtdiff::wire rtdiff::checkpoint_manifest rtdiff::proto gRPC::grpc++ absl::status
+  PUBLIC_DEPS rtdiff::wire rtdiff::transport rtdiff::checkpoint_manifest rtdiff::proto gRPC::grpc++
+              absl::status
               absl::statusor absl::synchronization absl::time
   DEPS rtdiff::env_spec rtdiff::synthesis_options prometheus-cpp::core prometheus-cpp::pull
        spdlog::spdlog gRPC::grpc++_reflection nlohmann_json::nlohmann_json absl::strings

@@ -8,11 +8,13 @@
 
 #include <algorithm>
 #include <thread>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/synchronization/notification.h"
 #include "common/base/host_port.h"
+#include "server/access_policy.h"
 #include "server/job_scheduler.h"
 #include "server/metrics.h"
 #include "server/model_repository.h"
@@ -41,17 +43,18 @@ class ServingState {
     workers_ = workers;
     ApplyLocked();
   }
+  // Adds a server's health service; every one attached reports the same status.
   void Attach(grpc::HealthCheckServiceInterface* health) {
     absl::MutexLock lock(&mu_);
-    health_ = health;
+    health_.push_back(health);
     applied_ = false;
     ApplyLocked();
   }
   // NOT_SERVING for good.
   void Shutdown() {
     absl::MutexLock lock(&mu_);
-    if (health_ != nullptr) health_->Shutdown();
-    health_ = nullptr;
+    for (grpc::HealthCheckServiceInterface* h : health_) h->Shutdown();
+    health_.clear();
     serving_ = false;
   }
   bool serving() const {
@@ -61,11 +64,13 @@ class ServingState {
 
  private:
   void ApplyLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (health_ == nullptr) return;
+    if (health_.empty()) return;
     const bool serving = models_ > 0 && workers_ > 0;
     if (applied_ && serving == serving_) return;
-    health_->SetServingStatus(kSynthesisServiceName, serving);
-    health_->SetServingStatus("", serving);
+    for (grpc::HealthCheckServiceInterface* h : health_) {
+      h->SetServingStatus(kSynthesisServiceName, serving);
+      h->SetServingStatus("", serving);
+    }
     if (applied_ || serving) {
       spdlog::info("health: {} ({} models, {} workers)", serving ? "SERVING" : "NOT_SERVING",
                    models_, workers_);
@@ -77,13 +82,16 @@ class ServingState {
   mutable absl::Mutex mu_;
   int64_t models_ ABSL_GUARDED_BY(mu_) = 0;
   int64_t workers_ ABSL_GUARDED_BY(mu_) = 0;
-  grpc::HealthCheckServiceInterface* health_ ABSL_GUARDED_BY(mu_) = nullptr;
+  std::vector<grpc::HealthCheckServiceInterface*> health_ ABSL_GUARDED_BY(mu_);
   bool serving_ ABSL_GUARDED_BY(mu_) = false;
   bool applied_ ABSL_GUARDED_BY(mu_) = false;
 };
 
 absl::Status CheckOptions(const CoordinatorOptions& o) {
-  if (absl::Status s = ValidateHostPort(o.listen, "listen"); !s.ok()) return s;
+  if (absl::Status s = ValidateTransport(o.transport, o.listen, "--listen"); !s.ok()) return s;
+  if (!o.health_listen.empty()) {
+    if (absl::Status s = ValidateHostPort(o.health_listen, "health_listen"); !s.ok()) return s;
+  }
   if (!o.metrics_listen.empty()) {
     if (absl::Status s = ValidateHostPort(o.metrics_listen, "metrics_listen"); !s.ok()) {
       return s;
@@ -108,9 +116,13 @@ struct Coordinator::Impl {
   std::unique_ptr<WorkerRegistry> registry;
   std::unique_ptr<SynthesisService> synthesis;
   std::unique_ptr<WorkerGateway> gateway;
+  std::unique_ptr<AccessPolicy> access;
+  grpc::reflection::ProtoServerReflectionPlugin reflection;  // on the gRPC port only
   std::unique_ptr<grpc::Server> server;
+  std::unique_ptr<grpc::Server> health_server;  // --health-listen: health only, plaintext
   int port = 0;
   int metrics_port = 0;
+  int health_port = 0;
   absl::Notification stop;
   std::thread housekeeping;
   bool shut_down = false;
@@ -174,15 +186,33 @@ absl::StatusOr<std::unique_ptr<Coordinator>> Coordinator::Start(const Coordinato
   if (!registry.ok()) return registry.status();
   d->registry = *std::move(registry);
 
-  d->synthesis =
-      std::make_unique<SynthesisService>(d->repository.get(), d->scheduler.get(), &d->metrics);
-  d->gateway = std::make_unique<WorkerGateway>(d->registry.get(), d->scheduler.get(),
-                                               d->repository.get(), RTDIFF_VERSION);
+  AccessPolicyOptions access_options;
+  access_options.require_identities = options.transport.tls();
+  access_options.worker_path_prefix = options.worker_identity_prefix;
+  access_options.metrics = &d->metrics;
+  d->access = std::make_unique<AccessPolicy>(std::move(access_options));
+  d->synthesis = std::make_unique<SynthesisService>(d->repository.get(), d->scheduler.get(),
+                                                    &d->metrics, d->access.get());
+  d->gateway = std::make_unique<WorkerGateway>(
+      d->registry.get(), d->scheduler.get(), d->repository.get(), d->access.get(), RTDIFF_VERSION);
 
-  grpc::EnableDefaultHealthCheckService(true);
-  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::EnableDefaultHealthCheckService(true);  // every server built from here on has health
+  if (!options.health_listen.empty()) {
+    grpc::ServerBuilder health_builder;
+    health_builder.AddListeningPort(options.health_listen, grpc::InsecureServerCredentials(),
+                                    &d->health_port);
+    health_builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+    d->health_server = health_builder.BuildAndStart();
+    if (d->health_server == nullptr || d->health_port == 0) {
+      return absl::UnavailableError(absl::StrCat("cannot listen on ", options.health_listen,
+                                                 " (health_listen): the port is in use or the "
+                                                 "address is not available here"));
+    }
+    d->serving.Attach(d->health_server->GetHealthCheckService());
+  }
   grpc::ServerBuilder builder;
-  builder.AddListeningPort(options.listen, grpc::InsecureServerCredentials(), &d->port);
+  d->reflection.UpdateServerBuilder(&builder);
+  builder.AddListeningPort(options.listen, MakeServerCredentials(options.transport), &d->port);
   builder.RegisterService(d->synthesis.get());
   builder.RegisterService(d->gateway.get());
   builder.SetMaxReceiveMessageSize(16 << 20);
@@ -209,6 +239,7 @@ absl::StatusOr<std::unique_ptr<Coordinator>> Coordinator::Start(const Coordinato
 
 int Coordinator::port() const { return impl_->port; }
 int Coordinator::metrics_port() const { return impl_->metrics_port; }
+int Coordinator::health_port() const { return impl_->health_port; }
 bool Coordinator::serving() const { return impl_->serving.serving(); }
 std::string Coordinator::MetricsText() const { return impl_->metrics.Scrape(); }
 
@@ -222,6 +253,7 @@ void Coordinator::Shutdown(absl::Duration grace) {
   d->scheduler->Shutdown(going);
   d->registry->CloseAll(going);
   d->server->Shutdown(absl::ToChronoTime(absl::Now() + grace));
+  if (d->health_server != nullptr) d->health_server->Shutdown(absl::ToChronoTime(absl::Now()));
   d->stop.Notify();
   d->housekeeping.join();
   d->server->Wait();

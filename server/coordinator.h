@@ -5,7 +5,13 @@
 //
 // Health (grpc.health.v1): "rtdiff.v1.SynthesisService" and "" are SERVING exactly while at least
 // one model is loaded and at least one worker is connected, NOT_SERVING otherwise (flipped when
-// the last worker leaves or the last model disappears).
+// the last worker leaves or the last model disappears). Served on the gRPC port and, with
+// `health_listen`, on a plaintext port that carries nothing else (no reflection, no services), so
+// Kubernetes' gRPC probes need no credentials and reach nothing that does.
+//
+// Security: with `transport` TLS the gRPC port is TLS, asks for client certificates, and the
+// AccessPolicy (access_policy.h) lets only worker identities use WorkerGateway. Without TLS the
+// listen address must be loopback unless transport.insecure.
 //
 // The coordinator is the single stateful point of the service: requests in flight die with it.
 //
@@ -19,6 +25,7 @@
 
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
+#include "common/rpc/transport.h"
 
 namespace rtdiff::server {
 
@@ -28,10 +35,14 @@ struct CoordinatorOptions {
   std::string listen = "0.0.0.0:50051";  // HOST:PORT; port 0 picks a free one
   std::string model_repo;                // <repo>/<name>/<version>/ checkpoints (required)
   std::string metrics_listen;            // HOST:PORT for GET /metrics; empty: not served
-  int64_t max_requests = 64;             // Synthesize calls at once (RESOURCE_EXHAUSTED beyond)
-  int64_t window = 4;                    // jobs per request in flight or buffered
-  int max_attempts = 3;                  // attempts per job before ABORTED
-  int64_t heartbeat_ms = 1000;           // worker heartbeat interval; 3 missed: dropped
+  std::string health_listen;             // HOST:PORT of a plaintext port carrying only
+                                         // grpc.health.v1 (for probes); empty: none
+  TransportOptions transport;            // TLS for the gRPC port (common/rpc/transport.h)
+  std::string worker_identity_prefix = "/worker/";  // SPIFFE path of worker certificates
+  int64_t max_requests = 64;    // Synthesize calls at once (RESOURCE_EXHAUSTED beyond)
+  int64_t window = 4;           // jobs per request in flight or buffered
+  int max_attempts = 3;         // attempts per job before ABORTED
+  int64_t heartbeat_ms = 1000;  // worker heartbeat interval; 3 missed: dropped
   absl::Duration no_worker_timeout = absl::Seconds(10);  // unfinished requests then UNAVAILABLE
 };
 
@@ -44,9 +55,11 @@ class Coordinator {
       const CoordinatorOptions& options);
   ~Coordinator();  // Shutdown(absl::Seconds(5)) unless done
 
-  // The bound ports (the actual ones when 0 was asked for); metrics_port is 0 when not served.
+  // The bound ports (the actual ones when 0 was asked for); metrics_port and health_port are 0
+  // when not served.
   int port() const;
   int metrics_port() const;
+  int health_port() const;
   // Whether health reports SERVING.
   bool serving() const;
   // The metrics in the Prometheus text format: what `GET /metrics` serves, also when not served.

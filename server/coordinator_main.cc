@@ -1,6 +1,7 @@
 // rtdiff-coordinator: serves rtdiff.v1.SynthesisService to trainers and rtdiff.v1.WorkerGateway to
 // workers (design §3). Prints "rtdiff-coordinator listening on HOST:PORT" (the bound port, also
-// when 0 was asked for) and, with --metrics-listen, "metrics on HOST:PORT" on stdout once ready;
+// when 0 was asked for) and, with --metrics-listen, "metrics on HOST:PORT" (with --health-listen
+// "health on HOST:PORT"; without TLS a line saying so) on stdout once ready;
 // logs go to stderr. SIGINT / SIGTERM shut it down cleanly. Exit codes: 0 after a clean shutdown,
 // 2 for usage errors, 1 for failures (port in use, repository unreadable).
 #include <grpc/support/log.h>
@@ -14,6 +15,7 @@
 #include <string>
 
 #include "common/base/host_port.h"
+#include "common/rpc/transport_flags.h"
 #include "server/coordinator.h"
 
 namespace {
@@ -73,6 +75,12 @@ int main(int argc, char** argv) {
       ->required();
   app.add_option("--metrics-listen", options.metrics_listen,
                  "Serve Prometheus metrics at http://HOST:PORT/metrics");
+  app.add_option("--health-listen", options.health_listen,
+                 "Plaintext HOST:PORT carrying only grpc.health.v1 (for probes)");
+  rtdiff::AddTransportFlags(app, options.transport, "worker and client");
+  app.add_option("--worker-identity-prefix", options.worker_identity_prefix,
+                 "With TLS: the SPIFFE ID path that makes a certificate a worker's")
+      ->capture_default_str();
   app.add_option("--max-requests", options.max_requests,
                  "Synthesize requests at once; more get RESOURCE_EXHAUSTED")
       ->capture_default_str()
@@ -99,11 +107,16 @@ int main(int argc, char** argv) {
     return Fail(kExitUsage, std::string(e.what()) + " (see --help)");
   }
   for (const auto& [flag, value] : {std::pair{"--listen", options.listen},
-                                    std::pair{"--metrics-listen", options.metrics_listen}}) {
-    if (value.empty() && std::string(flag) == "--metrics-listen") continue;
+                                    std::pair{"--metrics-listen", options.metrics_listen},
+                                    std::pair{"--health-listen", options.health_listen}}) {
+    if (value.empty() && std::string(flag) != "--listen") continue;
     if (absl::Status s = rtdiff::ValidateHostPort(value, flag); !s.ok()) {
       return Fail(kExitUsage, std::string(s.message()));
     }
+  }
+  if (absl::Status s = rtdiff::ValidateTransport(options.transport, options.listen, "--listen");
+      !s.ok()) {
+    return Fail(kExitUsage, std::string(s.message()));
   }
 
   // Signals are taken by sigwait below; every thread started from here on inherits the mask.
@@ -129,6 +142,15 @@ int main(int argc, char** argv) {
     const std::string metrics_host =
         rtdiff::ParseHostPort(options.metrics_listen, "--metrics-listen")->host;
     std::printf("metrics on %s:%d\n", metrics_host.c_str(), (*coordinator)->metrics_port());
+  }
+  if (!options.health_listen.empty()) {
+    const std::string health_host =
+        rtdiff::ParseHostPort(options.health_listen, "--health-listen")->host;
+    std::printf("health on %s:%d\n", health_host.c_str(), (*coordinator)->health_port());
+  }
+  if (!options.transport.tls()) {
+    std::printf("plaintext gRPC%s: no TLS, no worker identities\n",
+                options.transport.insecure ? " (--insecure)" : " on loopback");
   }
   std::fflush(stdout);
 

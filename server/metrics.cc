@@ -72,6 +72,11 @@ struct CoordinatorMetrics::Impl {
                                            .Help("Heun sampler steps run by completed jobs")
                                            .Register(*registry)
                                            .Add({});
+  prometheus::Family<prometheus::Counter>& auth_refused =
+      prometheus::BuildCounter()
+          .Name("rtdiff_auth_refused_total")
+          .Help("Calls refused for their credentials, by reason and service")
+          .Register(*registry);
 };
 
 CoordinatorMetrics::CoordinatorMetrics() : impl_(std::make_unique<Impl>()) {
@@ -108,6 +113,12 @@ absl::StatusOr<int> CoordinatorMetrics::Expose(const std::string& host_port) {
 void CoordinatorMetrics::RequestFinished(absl::StatusCode code, double seconds) {
   impl_->requests.Add({{"status", absl::StatusCodeToString(code)}}).Increment();
   impl_->request_duration.Observe(seconds);
+}
+
+void CoordinatorMetrics::AuthRefused(absl::StatusCode code, const std::string& service) {
+  const char* reason =
+      code == absl::StatusCode::kUnauthenticated ? "unauthenticated" : "permission_denied";
+  impl_->auth_refused.Add({{"reason", reason}, {"service", service}}).Increment();
 }
 
 void CoordinatorMetrics::TransitionsDelivered(int64_t count) {

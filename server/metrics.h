@@ -2,18 +2,21 @@
 // no prometheus-cpp type appears in any other header.
 //
 // Families (base units, `_total` counters):
-//   rtdiff_requests_total{status}         finished Synthesize calls by status ("OK", "NOT_FOUND",
-//   …) rtdiff_request_duration_seconds       histogram of their wall time rtdiff_transitions_total
-//   transitions streamed to clients rtdiff_jobs_total{status}             job attempts that ended:
-//   completed | failed | lost |
-//                                         cancelled
-//   rtdiff_jobs_retried_total             attempts re-queued after a lost worker or a retryable
-//                                         failure
-//   rtdiff_workers_connected              gauge
-//   rtdiff_queue_depth                    gauge: jobs waiting for a free worker slot
-//   rtdiff_trajectory_length              histogram of the kept length of every delivered
-//                                         trajectory
-//   rtdiff_sampler_steps_total            Heun steps reported by completed jobs
+//   rtdiff_requests_total{status}           finished Synthesize calls by status ("OK", …)
+//   rtdiff_request_duration_seconds         histogram of their wall time
+//   rtdiff_transitions_total                transitions streamed to clients
+//   rtdiff_jobs_total{status}               job attempts that ended: completed | failed | lost |
+//                                           cancelled
+//   rtdiff_jobs_retried_total               attempts re-queued after a lost worker or a
+//                                           retryable failure
+//   rtdiff_workers_connected                gauge
+//   rtdiff_queue_depth                      gauge: jobs waiting for a free worker slot
+//   rtdiff_trajectory_length                histogram of the kept length of every delivered
+//                                           trajectory
+//   rtdiff_sampler_steps_total              Heun steps reported by completed jobs
+//   rtdiff_auth_refused_total{reason,       calls refused for their credentials: reason
+//                             service}      unauthenticated | permission_denied, service
+//                                           synthesis | worker_gateway
 //
 // Metrics are always collected (a prometheus-cpp registry); Expose() additionally serves them as
 // Prometheus text on `GET /metrics` with prometheus-cpp's Exposer (two civetweb threads; the
@@ -55,6 +58,8 @@ class CoordinatorMetrics {
   void SetQueueDepth(int64_t jobs);
   void TrajectoryDelivered(int64_t kept_length);
   void SamplerSteps(int64_t steps);
+  // A call refused with UNAUTHENTICATED or PERMISSION_DENIED by the access policy.
+  void AuthRefused(absl::StatusCode code, const std::string& service);
 
   // The current values in the Prometheus text format (what `GET /metrics` returns).
   std::string Scrape() const;

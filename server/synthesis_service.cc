@@ -25,10 +25,12 @@ class SynthesizeReactor final : public grpc::ServerWriteReactor<v1::SynthesizeRe
                     JobScheduler* scheduler, CoordinatorMetrics* metrics)
       : context_(context), repository_(repository), scheduler_(scheduler), metrics_(metrics) {}
 
-  // Validates and admits `request`; finishes the call at once on error.
-  void Begin(std::shared_ptr<SynthesizeReactor> self, const v1::SynthesizeRequest& request) {
+  // Validates and admits `request` unless the access policy `refused` it; finishes the call at
+  // once on error.
+  void Begin(std::shared_ptr<SynthesizeReactor> self, const v1::SynthesizeRequest& request,
+             const absl::Status& refused) {
     self_ = std::move(self);
-    absl::StatusOr<std::string> id = Admit(request);
+    absl::StatusOr<std::string> id = refused.ok() ? Admit(request) : refused;
     absl::MutexLock lock(&mu_);
     if (!id.ok()) {
       spdlog::info("Synthesize from {} refused: {}", context_->peer(), id.status().ToString());
@@ -158,9 +160,13 @@ class SynthesizeReactor final : public grpc::ServerWriteReactor<v1::SynthesizeRe
 grpc::ServerUnaryReactor* SynthesisService::ListModels(grpc::CallbackServerContext* context,
                                                        const v1::ListModelsRequest* /*request*/,
                                                        v1::ListModelsResponse* response) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  if (absl::Status access = access_->AuthorizeClient(*context); !access.ok()) {
+    reactor->Finish(ToGrpcStatus(access));
+    return reactor;
+  }
   repository_->RequestRescan();
   for (v1::ModelInfo& info : repository_->List()) *response->add_models() = std::move(info);
-  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   reactor->Finish(grpc::Status::OK);
   return reactor;
 }
@@ -168,9 +174,13 @@ grpc::ServerUnaryReactor* SynthesisService::ListModels(grpc::CallbackServerConte
 grpc::ServerUnaryReactor* SynthesisService::GetModel(grpc::CallbackServerContext* context,
                                                      const v1::GetModelRequest* request,
                                                      v1::ModelInfo* response) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  if (absl::Status access = access_->AuthorizeClient(*context); !access.ok()) {
+    reactor->Finish(ToGrpcStatus(access));
+    return reactor;
+  }
   absl::StatusOr<std::shared_ptr<const ModelEntry>> model = repository_->Resolve(request->model());
   if (model.ok()) *response = (*model)->info;
-  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   reactor->Finish(ToGrpcStatus(model.status()));
   return reactor;
 }
@@ -179,7 +189,7 @@ grpc::ServerWriteReactor<v1::SynthesizeResponse>* SynthesisService::Synthesize(
     grpc::CallbackServerContext* context, const v1::SynthesizeRequest* request) {
   auto reactor = std::make_shared<SynthesizeReactor>(context, repository_, scheduler_, metrics_);
   SynthesizeReactor* raw = reactor.get();
-  raw->Begin(std::move(reactor), *request);
+  raw->Begin(std::move(reactor), *request, access_->AuthorizeClient(*context));
   return raw;
 }
 

@@ -24,6 +24,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include "rtdiff/v1/synthesis.grpc.pb.h"
+#include "server/access_policy.h"
 #include "server/job_scheduler.h"
 #include "server/metrics.h"
 #include "server/model_repository.h"
@@ -33,8 +34,8 @@ namespace rtdiff::server {
 class SynthesisService final : public v1::SynthesisService::CallbackService {
  public:
   SynthesisService(ModelRepository* repository, JobScheduler* scheduler,
-                   CoordinatorMetrics* metrics)
-      : repository_(repository), scheduler_(scheduler), metrics_(metrics) {}
+                   CoordinatorMetrics* metrics, const AccessPolicy* access)
+      : repository_(repository), scheduler_(scheduler), metrics_(metrics), access_(access) {}
 
   grpc::ServerUnaryReactor* ListModels(grpc::CallbackServerContext* context,
                                        const v1::ListModelsRequest* request,
@@ -49,6 +50,7 @@ class SynthesisService final : public v1::SynthesisService::CallbackService {
   ModelRepository* const repository_;
   JobScheduler* const scheduler_;
   CoordinatorMetrics* const metrics_;
+  const AccessPolicy* const access_;  // every call is authorised first (AuthorizeClient)
 };
 
 }  // namespace rtdiff::server

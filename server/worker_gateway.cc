@@ -25,16 +25,28 @@ class WorkerStreamReactor final
       public std::enable_shared_from_this<WorkerStreamReactor> {
  public:
   WorkerStreamReactor(grpc::CallbackServerContext* context, WorkerRegistry* registry,
-                      JobScheduler* scheduler, const std::string& coordinator_version)
-      : context_(context), registry_(registry), scheduler_(scheduler) {
+                      JobScheduler* scheduler, const std::string& coordinator_version,
+                      std::string identity)
+      : context_(context),
+        registry_(registry),
+        scheduler_(scheduler),
+        identity_(std::move(identity)) {
     v1::Registered* registered = registered_message_.mutable_registered();
     registered->set_coordinator_version(coordinator_version);
     registered->set_heartbeat_interval_ms(
         absl::ToInt64Milliseconds(registry->heartbeat_interval()));
   }
 
-  void Begin(std::shared_ptr<WorkerStreamReactor> self) {
+  // Reads the registration, or finishes at once with `refused` (the access policy's verdict).
+  void Begin(std::shared_ptr<WorkerStreamReactor> self, const absl::Status& refused) {
     self_ = std::move(self);
+    if (!refused.ok()) {
+      spdlog::warn("WorkerGateway.Connect from {} refused: {}", context_->peer(),
+                   refused.ToString());
+      absl::MutexLock lock(&mu_);
+      FinishLocked(refused);
+      return;
+    }
     StartRead(&in_);
   }
 
@@ -137,8 +149,10 @@ class WorkerStreamReactor final
       outbox_.push_back(registered_message_);
       hold_writes_ = true;
     }
-    absl::StatusOr<WorkerSession> session =
-        registry_->Register(in_.register_(), shared_from_this());
+    // With TLS the worker is who its certificate says, whatever id it claims.
+    v1::RegisterWorker registration = in_.register_();
+    if (!identity_.empty()) registration.set_worker_id(identity_);
+    absl::StatusOr<WorkerSession> session = registry_->Register(registration, shared_from_this());
     absl::MutexLock lock(&mu_);
     hold_writes_ = false;
     if (!session.ok()) {
@@ -176,6 +190,7 @@ class WorkerStreamReactor final
   grpc::CallbackServerContext* const context_;
   WorkerRegistry* const registry_;
   JobScheduler* const scheduler_;
+  const std::string identity_;  // the SPIFFE ID with TLS, else ""
   v1::CoordinatorMessage registered_message_;
   std::shared_ptr<WorkerStreamReactor> self_;
   v1::WorkerMessage in_;  // reads are sequential: only the reading reaction touches it
@@ -192,8 +207,13 @@ class WorkerStreamReactor final
 // at most kCheckpointChunkBytes from a local file are the only blocking work in its reactions.
 class CheckpointReactor final : public grpc::ServerWriteReactor<v1::CheckpointChunk> {
  public:
-  CheckpointReactor(ModelRepository* repository, const v1::FetchCheckpointRequest& request)
+  CheckpointReactor(ModelRepository* repository, const v1::FetchCheckpointRequest& request,
+                    const absl::Status& refused)
       : repository_(repository) {
+    if (!refused.ok()) {
+      Finish(ToGrpcStatus(refused));
+      return;
+    }
     if (request.digest().empty()) {
       Finish(ToGrpcStatus(absl::InvalidArgumentError("FetchCheckpointRequest.digest is empty")));
       return;
@@ -294,16 +314,17 @@ class CheckpointReactor final : public grpc::ServerWriteReactor<v1::CheckpointCh
 
 grpc::ServerBidiReactor<v1::WorkerMessage, v1::CoordinatorMessage>* WorkerGateway::Connect(
     grpc::CallbackServerContext* context) {
-  auto reactor =
-      std::make_shared<WorkerStreamReactor>(context, registry_, scheduler_, coordinator_version_);
+  absl::StatusOr<std::string> identity = access_->AuthorizeWorker(*context);
+  auto reactor = std::make_shared<WorkerStreamReactor>(context, registry_, scheduler_,
+                                                       coordinator_version_, identity.value_or(""));
   WorkerStreamReactor* raw = reactor.get();
-  raw->Begin(std::move(reactor));
+  raw->Begin(std::move(reactor), identity.status());
   return raw;
 }
 
 grpc::ServerWriteReactor<v1::CheckpointChunk>* WorkerGateway::FetchCheckpoint(
-    grpc::CallbackServerContext* /*context*/, const v1::FetchCheckpointRequest* request) {
-  return new CheckpointReactor(repository_, *request);
+    grpc::CallbackServerContext* context, const v1::FetchCheckpointRequest* request) {
+  return new CheckpointReactor(repository_, *request, access_->AuthorizeWorker(*context).status());
 }
 
 }  // namespace rtdiff::server

@@ -16,8 +16,11 @@
 // an empty file is one chunk with no data. NOT_FOUND for an unknown digest; FAILED_PRECONDITION
 // when a file changed on disk since it was verified.
 //
-// Thread-safety: gRPC calls the handlers concurrently; the registry, scheduler and repository
-// must outlive the service (and the server running it).
+// Access: both calls are authorised by the AccessPolicy first (with TLS, only worker identities;
+// a worker's id is then its SPIFFE ID, replacing the one it claims in `register`).
+//
+// Thread-safety: gRPC calls the handlers concurrently; the registry, scheduler, repository and
+// access policy must outlive the service (and the server running it).
 #ifndef RTDIFF_SERVER_WORKER_GATEWAY_H_
 #define RTDIFF_SERVER_WORKER_GATEWAY_H_
 
@@ -27,6 +30,7 @@
 #include <string>
 
 #include "rtdiff/v1/worker.grpc.pb.h"
+#include "server/access_policy.h"
 #include "server/job_scheduler.h"
 #include "server/model_repository.h"
 #include "server/worker_registry.h"
@@ -38,10 +42,11 @@ inline constexpr int64_t kCheckpointChunkBytes = 1 << 20;
 class WorkerGateway final : public v1::WorkerGateway::CallbackService {
  public:
   WorkerGateway(WorkerRegistry* registry, JobScheduler* scheduler, ModelRepository* repository,
-                std::string coordinator_version)
+                const AccessPolicy* access, std::string coordinator_version)
       : registry_(registry),
         scheduler_(scheduler),
         repository_(repository),
+        access_(access),
         coordinator_version_(std::move(coordinator_version)) {}
 
   grpc::ServerBidiReactor<v1::WorkerMessage, v1::CoordinatorMessage>* Connect(
@@ -53,6 +58,7 @@ class WorkerGateway final : public v1::WorkerGateway::CallbackService {
   WorkerRegistry* const registry_;
   JobScheduler* const scheduler_;
   ModelRepository* const repository_;
+  const AccessPolicy* const access_;
   const std::string coordinator_version_;
 };
 

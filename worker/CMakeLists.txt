@@ -6,7 +6,7 @@
 rtdiff_cc_library(NAME rtdiff_worker_lib
   SRCS worker_metrics.cc job_runner.cc job_messages.cc checkpoint_cache.cc
        coordinator_session.cc health_server.cc
-  PUBLIC_DEPS rtdiff::synthesis rtdiff::proto rtdiff::wire gRPC::grpc++ absl::status absl::statusor
+  PUBLIC_DEPS rtdiff::synthesis rtdiff::proto rtdiff::wire rtdiff::transport gRPC::grpc++ absl::status absl::statusor
               absl::synchronization absl::flat_hash_map absl::flat_hash_set absl::time
   DEPS rtdiff::checkpoint rtdiff::runtime prometheus-cpp::core gRPC::grpc++_reflection
        spdlog::spdlog absl::strings absl::str_format)

@@ -32,6 +32,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
+#include "common/rpc/transport.h"
 #include "rtdiff/v1/worker.pb.h"
 #include "worker/job_runner.h"
 
@@ -46,8 +47,10 @@ inline constexpr int kWorkerProtocolVersion = 1;
 
 // A channel to the coordinator at `address` ("HOST:PORT") whose own reconnect backoff matches the
 // session's (100 ms initial, 5 s at most), that accepts messages up to 64 MiB and that pings every
-// 10 s (5 s timeout) so a silently vanished coordinator ends the session.
-std::shared_ptr<grpc::Channel> MakeCoordinatorChannel(const std::string& address);
+// 10 s (5 s timeout) so a silently vanished coordinator ends the session. TLS (this worker's
+// certificate shown, the coordinator's verified against the CA) when `transport` has files.
+std::shared_ptr<grpc::Channel> MakeCoordinatorChannel(const std::string& address,
+                                                      const TransportOptions& transport = {});
 
 class CoordinatorSession {
  public:

@@ -3,6 +3,7 @@
 //
 //   rtdiff-worker --coordinator HOST:PORT [--threads T] [--slots K] [--cache-dir DIR]
 //                 [--metrics-listen HOST:PORT] [--health-listen HOST:PORT] [--worker-id ID]
+//                 [--tls-cert FILE --tls-key FILE --tls-ca FILE | --insecure]
 //
 // Prints "rtdiff-worker <id> registered with HOST:PORT" on stdout each time it registers; logs go
 // to stderr (level from SPDLOG_LEVEL, e.g. SPDLOG_LEVEL=debug). SIGINT / SIGTERM stop it cleanly
@@ -26,6 +27,7 @@
 #include "absl/strings/str_format.h"
 #include "common/base/heap_tuning.h"
 #include "common/base/host_port.h"
+#include "common/rpc/transport_flags.h"
 #include "common/runtime/compute_threads.h"
 #include "worker/checkpoint_cache.h"
 #include "worker/coordinator_session.h"
@@ -103,7 +105,11 @@ int main(int argc, char** argv) {
                  "Serve Prometheus metrics at GET /metrics on HOST:PORT");
   app.add_option("--health-listen", health_listen,
                  "Serve grpc.health.v1 on HOST:PORT (SERVING while registered)");
-  app.add_option("--worker-id", worker_id, "Worker id (default host:pid:random)");
+  app.add_option("--worker-id", worker_id,
+                 "Worker id (default host:pid:random); with TLS the certificate's SPIFFE ID is the "
+                 "id the coordinator uses");
+  rtdiff::TransportOptions transport;
+  rtdiff::AddTransportFlags(app, transport, "the coordinator's");
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -114,6 +120,10 @@ int main(int argc, char** argv) {
     return Usage(e.what());
   }
   if (absl::Status s = rtdiff::ValidateHostPort(coordinator, "--coordinator", 1); !s.ok()) {
+    return Usage(std::string(s.message()));
+  }
+  if (absl::Status s = rtdiff::ValidateTransport(transport, coordinator, "--coordinator");
+      !s.ok()) {
     return Usage(std::string(s.message()));
   }
   for (const auto& [flag, value] :
@@ -167,7 +177,7 @@ int main(int argc, char** argv) {
   }
   std::fflush(stdout);
 
-  std::shared_ptr<grpc::Channel> channel = rtdiff::MakeCoordinatorChannel(coordinator);
+  std::shared_ptr<grpc::Channel> channel = rtdiff::MakeCoordinatorChannel(coordinator, transport);
   rtdiff::CheckpointCache::Options cache_options;
   cache_options.cache_dir = cache_dir;
   cache_options.metrics = metrics->get();

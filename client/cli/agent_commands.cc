@@ -14,6 +14,7 @@
 #include "client/rl/agent_training.h"
 #include "common/base/heap_tuning.h"
 #include "common/base/status_macros.h"
+#include "common/rpc/transport_flags.h"
 #include "common/runtime/compute_threads.h"
 
 namespace rtdiff::cli {
@@ -102,6 +103,7 @@ void RegisterAgentCommands(CLI::App& app, int* exit_code) {
                     "Synthetic transitions (HDF5, e.g. from rtdiff synthesize)");
   train->add_option("--server", o.server,
                     "Coordinator HOST:PORT to stream synthetic transitions from");
+  AddTransportFlags(*train, o.transport, "the coordinator's");
   train->add_option("--model", o.model, "With --server: model name[@version]");
   train->add_option("--num-transitions", o.num_transitions,
                     "With --server: transitions to request (M)");

@@ -12,6 +12,7 @@
 #include "common/base/status_macros.h"
 #include "common/checkpoint/checkpoint.h"
 #include "common/data/synthetic_file.h"
+#include "common/rpc/transport_flags.h"
 #include "common/runtime/compute_threads.h"
 #include "common/synthesis/synthesizer.h"
 
@@ -34,6 +35,7 @@ struct SynthesizeFlags {
   std::string rewards = "model";
   int threads = 0;
   std::string server;
+  TransportOptions transport;  // --tls-* / --insecure for --server
   double deadline_s = 3600;
   std::string out;
 };
@@ -44,7 +46,7 @@ absl::Status RunRemote(const SynthesizeFlags& f, const SynthesisOptions& options
     return UsageError("--deadline", absl::StrCat("must be > 0 seconds, got ", f.deadline_s));
   }
   RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<SynthesisClient> client,
-                          SynthesisClient::Create(f.server));
+                          SynthesisClient::Create(f.server, f.transport));
   absl::StatusOr<RemoteModelInfo> info = client->GetModel(f.model);
   if (!info.ok()) {
     return absl::Status(info.status().code(),
@@ -145,6 +147,7 @@ void RegisterSynthesizeCommand(CLI::App& app, int* exit_code) {
                   "Checkpoint directory, or with --server a model name (name or name@version)")
       ->required();
   cmd->add_option("--server", f->server, "Coordinator HOST:PORT: synthesize through the service");
+  AddTransportFlags(*cmd, f->transport, "the coordinator's");
   cmd->add_option("--deadline", f->deadline_s, "Remote request deadline in seconds")
       ->default_val(3600);
   cmd->add_option("--num-transitions", f->num_transitions, "Exactly this many transitions")

@@ -41,12 +41,13 @@ SynthesisClient::SynthesisClient(std::unique_ptr<Impl> impl) : impl_(std::move(i
 SynthesisClient::~SynthesisClient() = default;
 
 absl::StatusOr<std::unique_ptr<SynthesisClient>> SynthesisClient::Create(
-    const std::string& target) {
+    const std::string& target, const TransportOptions& transport) {
   if (target.empty()) return absl::InvalidArgumentError("server address is empty");
+  RTDIFF_RETURN_IF_ERROR(ValidateTransport(transport, target, "server"));
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(16 << 20);
   auto impl = std::make_unique<Impl>();
-  impl->channel = grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args);
+  impl->channel = grpc::CreateCustomChannel(target, MakeChannelCredentials(transport), args);
   impl->stub = v1::SynthesisService::NewStub(impl->channel);
   return std::unique_ptr<SynthesisClient>(new SynthesisClient(std::move(impl)));
 }

@@ -17,6 +17,7 @@
 
 #include "absl/status/statusor.h"
 #include "common/data/transition_batch.h"
+#include "common/rpc/transport.h"
 #include "common/synthesis/synthesis_options.h"
 
 namespace rtdiff {
@@ -47,8 +48,11 @@ struct RemoteSynthesisSummary {
 class SynthesisClient {
  public:
   // A client for the coordinator at `target` ("host:port"). Does not connect until the first call.
+  // TLS when `transport` names the files (the server verified against its CA, this client's
+  // certificate shown); plaintext only to loopback unless transport.insecure. INVALID_ARGUMENT /
+  // FAILED_PRECONDITION as ValidateTransport says.
   [[nodiscard]] static absl::StatusOr<std::unique_ptr<SynthesisClient>> Create(
-      const std::string& target);
+      const std::string& target, const TransportOptions& transport = {});
   ~SynthesisClient();
 
   [[nodiscard]] absl::StatusOr<std::vector<RemoteModelInfo>> ListModels(

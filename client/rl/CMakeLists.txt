@@ -9,5 +9,5 @@ rtdiff_cc_library(NAME rtdiff_agent
 # One offline RL run: data + synthetic source (file or live stream) → agent → Maze2D evaluation.
 rtdiff_cc_library(NAME rtdiff_agent_training
   SRCS agent_training.cc
-  PUBLIC_DEPS rtdiff::agent absl::statusor
+  PUBLIC_DEPS rtdiff::agent rtdiff::transport absl::statusor
   DEPS rtdiff::client rtdiff::hdf5 rtdiff::env nlohmann_json::nlohmann_json absl::strings absl::str_format)

@@ -36,6 +36,7 @@
 
 #include "absl/status/statusor.h"
 #include "client/rl/offline_agent.h"
+#include "common/rpc/transport.h"
 
 namespace rtdiff {
 
@@ -52,6 +53,7 @@ struct AgentTrainingOptions {
   std::string env;               // evaluation env; "" = the data file's env_name
   std::string synthetic;         // synthetic HDF5 file, or:
   std::string server;            // coordinator HOST:PORT …
+  TransportOptions transport;    // TLS for `server` (common/rpc/transport.h)
   std::string model;             // … model name[@version] …
   int64_t num_transitions = 0;   // … transitions to request (M) …
   uint64_t synthesis_seed = 0;   // … and the request seed

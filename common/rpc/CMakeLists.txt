@@ -3,3 +3,9 @@
 rtdiff_cc_library(NAME rtdiff_wire
   SRCS wire_format.cc job_assignment.cc
   PUBLIC_DEPS rtdiff::proto rtdiff::data rtdiff::synthesis_options gRPC::grpc++ absl::status)
+
+# TLS or plaintext for every gRPC server and channel, and peer identities (common/rpc/transport.h).
+rtdiff_cc_library(NAME rtdiff_transport
+  SRCS transport.cc
+  PUBLIC_DEPS gRPC::grpc++ absl::status absl::strings
+  DEPS rtdiff::base)

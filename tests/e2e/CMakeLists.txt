@@ -6,3 +6,14 @@ target_compile_definitions(service_e2e_test PRIVATE
   RTDIFF_CLI_BINARY="$<TARGET_FILE:rtdiff>"
   RTDIFF_COORDINATOR_BINARY="$<TARGET_FILE:rtdiff-coordinator>"
   RTDIFF_WORKER_BINARY="$<TARGET_FILE:rtdiff-worker>")
+
+# mTLS, worker identities, the health-only port and certificate rotation (docs/security.md).
+rtdiff_cc_test(NAME transport_security_test SRCS transport_security_test.cc
+  DEPS rtdiff::client rtdiff::proto rtdiff::runtime rtdiff::server_testing rtdiff::test_support
+       gRPC::grpc++
+  LABELS slow e2e TIMEOUT 300)
+add_dependencies(transport_security_test rtdiff rtdiff-coordinator rtdiff-worker)
+target_compile_definitions(transport_security_test PRIVATE
+  RTDIFF_CLI_BINARY="$<TARGET_FILE:rtdiff>"
+  RTDIFF_COORDINATOR_BINARY="$<TARGET_FILE:rtdiff-coordinator>"
+  RTDIFF_WORKER_BINARY="$<TARGET_FILE:rtdiff-worker>")

@@ -1,0 +1,393 @@
+// Transport security end to end (docs/security.md), with real rtdiff-coordinator and rtdiff-worker
+// processes on loopback and certificates made by deploy/make_certs.sh: mTLS for workers with
+// SPIFFE identities, the plaintext-only-on-loopback rule, the health-only port, and certificate
+// rotation without a restart. Every wait is bounded.
+#include <grpcpp/grpcpp.h>
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <memory>
+#include <regex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "client/lib/synthesis_client.h"
+#include "common/runtime/child_process.h"
+#include "rtdiff/v1/synthesis.grpc.pb.h"
+#include "rtdiff/v1/worker.grpc.pb.h"
+#include "tests/server/test_checkpoint.h"
+#include "tests/support/probes.h"
+
+namespace rtdiff {
+namespace {
+
+namespace fs = std::filesystem;
+using std::chrono::milliseconds;
+using std::chrono::seconds;
+
+const std::string kCoordinator = RTDIFF_COORDINATOR_BINARY;
+const std::string kWorkerBinary = RTDIFF_WORKER_BINARY;
+const std::string kRtdiff = RTDIFF_CLI_BINARY;
+const std::string kMakeCerts = std::string(RTDIFF_SOURCE_DIR) + "/deploy/make_certs.sh";
+
+std::string Slurp(const std::string& path) {
+  std::ifstream in(path);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+// The value of a sample line (`name{labels}`) in a scrape; 0 when absent (a counter never hit).
+double Sample(const std::string& scrape, const std::string& sample) {
+  const size_t at = scrape.find("\n" + sample + " ");
+  if (at == std::string::npos) return 0;
+  return std::stod(scrape.substr(at + sample.size() + 2));
+}
+
+// Runs a program to completion (bounded, 60 s); its exit code and everything it wrote.
+struct ProcessRun {
+  int code = -1;
+  std::string output;
+};
+ProcessRun RunToEnd(const std::string& binary, const std::vector<std::string>& args,
+                    const std::string& log) {
+  ChildProcess p(binary, args, log);
+  ProcessRun run;
+  const auto deadline = std::chrono::steady_clock::now() + seconds(60);
+  while (std::chrono::steady_clock::now() < deadline) {
+    const std::string line = p.ReadLine(milliseconds(100));
+    if (!line.empty()) run.output += line + "\n";
+    if ((run.code = p.Wait(milliseconds(0))) >= 0) break;
+  }
+  run.output += p.Stderr();
+  return run;
+}
+
+class TransportSecurityTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    root_ = new std::string(server::testing::MakeTempDir("transport_security"));
+    // Two CAs: "ca" (the cluster's) and "other" (a stranger's), each with its own leaves.
+    for (const char* dir : {"ca", "other"}) {
+      const ProcessRun made = RunToEnd(
+          "/bin/bash",
+          {kMakeCerts, Path(dir), "--worker", "w1", "--worker", "w2", "--client", "trainer"},
+          Path(absl::StrCat(dir, ".log")));
+      ASSERT_EQ(made.code, 0) << made.output;
+    }
+    server::testing::TestCheckpointOptions ckpt;
+    ckpt.with_ood_file = false;
+    server::testing::WriteTestCheckpoint(Path("repo/tiny/1"), ckpt);
+  }
+  static void TearDownTestSuite() {
+    fs::remove_all(*root_);
+    delete root_;
+  }
+  static std::string Path(const std::string& name) { return (fs::path(*root_) / name).string(); }
+  // The three TLS flags for the leaf `name` of CA directory `ca_dir`.
+  static std::vector<std::string> TlsFlags(const std::string& ca_dir, const std::string& name) {
+    return {"--tls-cert", Path(ca_dir + "/" + name + ".pem"),
+            "--tls-key",  Path(ca_dir + "/" + name + ".key"),
+            "--tls-ca",   Path(ca_dir + "/ca.pem")};
+  }
+  static TransportOptions Transport(const std::string& ca_dir, const std::string& name) {
+    TransportOptions t;
+    t.tls_cert = Path(ca_dir + "/" + name + ".pem");
+    t.tls_key = Path(ca_dir + "/" + name + ".key");
+    t.tls_ca = Path(ca_dir + "/ca.pem");
+    return t;
+  }
+
+  void TearDown() override {
+    workers_.clear();
+    coordinator_.reset();
+  }
+
+  // A TLS coordinator on 127.0.0.1 with its certificate from `cert_dir` (default the cluster CA's)
+  // and metrics and health ports; reads the ports it prints.
+  void StartCoordinator(const std::vector<std::string>& tls, const std::string& tag = "c") {
+    std::vector<std::string> args{
+        "--listen", "127.0.0.1:0",      "--model-repo", Path("repo"),      "--heartbeat-ms",
+        "500",      "--metrics-listen", "127.0.0.1:0",  "--health-listen", "127.0.0.1:0"};
+    args.insert(args.end(), tls.begin(), tls.end());
+    coordinator_log_ = Path(tag + "-coordinator.log");
+    coordinator_ = std::make_unique<ChildProcess>(kCoordinator, args, coordinator_log_);
+    std::smatch m;
+    const std::string listening =
+        coordinator_->ReadLineStartingWith("rtdiff-coordinator listening", seconds(30));
+    ASSERT_TRUE(std::regex_search(listening, m, std::regex(R"(:(\d+)$)")))
+        << coordinator_->Stderr();
+    target_ = absl::StrCat("127.0.0.1:", m[1].str());
+    const std::string metrics = coordinator_->ReadLineStartingWith("metrics on", seconds(10));
+    ASSERT_TRUE(std::regex_search(metrics, m, std::regex(R"(:(\d+)$)"))) << metrics;
+    metrics_port_ = std::stoi(m[1].str());
+    const std::string health = coordinator_->ReadLineStartingWith("health on", seconds(10));
+    ASSERT_TRUE(std::regex_search(health, m, std::regex(R"(:(\d+)$)"))) << health;
+    health_target_ = absl::StrCat("127.0.0.1:", m[1].str());
+  }
+
+  // Starts a worker with `tls` flags; returns it without waiting for anything.
+  ChildProcess& StartWorker(const std::vector<std::string>& tls, const std::string& tag) {
+    std::vector<std::string> args{
+        "--coordinator",      target_,       "--threads",     "1", "--slots", "1", "--cache-dir",
+        Path("cache-" + tag), "--worker-id", "claimed-" + tag};
+    args.insert(args.end(), tls.begin(), tls.end());
+    workers_.push_back(
+        std::make_unique<ChildProcess>(kWorkerBinary, args, Path(tag + "-worker.log")));
+    return *workers_.back();
+  }
+
+  std::string Metrics() const { return testing::HttpGet(metrics_port_, "/metrics"); }
+  bool RefusalsReach(const std::string& reason, const std::string& service, double n) const {
+    const std::string sample = absl::StrCat("rtdiff_auth_refused_total{reason=\"", reason,
+                                            "\",service=\"", service, "\"}");
+    return testing::WaitFor([&] { return Sample(Metrics(), sample) >= n; });
+  }
+
+  // A raw channel to the coordinator that trusts `ca_pem_path` and shows no certificate.
+  std::shared_ptr<grpc::Channel> ChannelWithoutCertificate(const std::string& ca_pem_path) const {
+    grpc::SslCredentialsOptions ssl;
+    ssl.pem_root_certs = Slurp(ca_pem_path);
+    return grpc::CreateChannel(target_, grpc::SslCredentials(ssl));
+  }
+
+  static RemoteSynthesisRequest Request(int64_t n) {
+    RemoteSynthesisRequest r;
+    r.model = "tiny";
+    r.num_transitions = n;
+    r.seed = 3;
+    r.options.ood_truncation = false;
+    r.options.sampling_steps = 4;
+    return r;
+  }
+
+  static std::string* root_;
+  std::unique_ptr<ChildProcess> coordinator_;
+  std::vector<std::unique_ptr<ChildProcess>> workers_;
+  std::string coordinator_log_, target_, health_target_;
+  int metrics_port_ = 0;
+};
+
+std::string* TransportSecurityTest::root_ = nullptr;
+
+TEST_F(TransportSecurityTest, PlaintextBeyondLoopbackIsRefusedInOneLineUnlessInsecure) {
+  ProcessRun run = RunToEnd(kCoordinator, {"--listen", "0.0.0.0:0", "--model-repo", Path("repo")},
+                            Path("plain-coordinator.log"));
+  EXPECT_EQ(run.code, 2) << run.output;
+  EXPECT_NE(run.output.find("--listen 0.0.0.0:0 is not a loopback address and no TLS is "
+                            "configured: give --tls-cert, --tls-key and --tls-ca, or --insecure"),
+            std::string::npos)
+      << run.output;
+
+  run = RunToEnd(kWorkerBinary, {"--coordinator", "10.255.255.1:50051"}, Path("plain-worker.log"));
+  EXPECT_EQ(run.code, 2) << run.output;
+  EXPECT_NE(run.output.find("--coordinator 10.255.255.1:50051 is not a loopback address"),
+            std::string::npos)
+      << run.output;
+
+  run = RunToEnd(kRtdiff,
+                 {"synthesize", "--server", "10.255.255.1:50051", "--model", "tiny",
+                  "--num-transitions", "10", "--out", Path("never.hdf5")},
+                 Path("plain-cli.log"));
+  EXPECT_NE(run.code, 0) << run.output;
+  EXPECT_NE(run.output.find("is not a loopback address"), std::string::npos) << run.output;
+
+  // Half the TLS flags, or a file that is not PEM: usage errors naming the flag.
+  run = RunToEnd(kCoordinator,
+                 {"--listen", "127.0.0.1:0", "--model-repo", Path("repo"), "--tls-cert",
+                  Path("ca/coordinator.pem")},
+                 Path("half-coordinator.log"));
+  EXPECT_EQ(run.code, 2) << run.output;
+  EXPECT_NE(run.output.find("--tls-key is missing"), std::string::npos) << run.output;
+  run = RunToEnd(kCoordinator,
+                 {"--listen", "127.0.0.1:0", "--model-repo", Path("repo"), "--tls-cert",
+                  Path("ca/coordinator.pem"), "--tls-key", Path("ca/coordinator.pem"), "--tls-ca",
+                  Path("ca/ca.pem")},
+                 Path("swapped-coordinator.log"));
+  EXPECT_EQ(run.code, 2) << run.output;
+  EXPECT_NE(
+      run.output.find("--tls-key " + Path("ca/coordinator.pem") + ": holds no PEM PRIVATE KEY"),
+      std::string::npos)
+      << run.output;
+
+  // --insecure serves plaintext on any address, and says so.
+  coordinator_ = std::make_unique<ChildProcess>(
+      kCoordinator,
+      std::vector<std::string>{"--listen", "0.0.0.0:0", "--model-repo", Path("repo"), "--insecure"},
+      Path("insecure-coordinator.log"));
+  EXPECT_NE(coordinator_->ReadLineStartingWith("rtdiff-coordinator listening", seconds(30)), "")
+      << coordinator_->Stderr();
+  EXPECT_NE(coordinator_->ReadLineStartingWith("plaintext gRPC (--insecure)", seconds(10)), "");
+}
+
+TEST_F(TransportSecurityTest, AWorkerWithItsCertificateServesATlsClientAndIsKnownByItsSpiffeId) {
+  StartCoordinator(TlsFlags("ca", "coordinator"));
+  ChildProcess& worker = StartWorker(TlsFlags("ca", "worker-w1"), "good");
+  const std::string line = worker.ReadLineStartingWith("rtdiff-worker", seconds(30));
+  ASSERT_NE(line.find("registered with"), std::string::npos) << line << worker.Stderr();
+  // The id it claimed ("claimed-good") is replaced by the certificate's.
+  EXPECT_TRUE(testing::WaitFor([&] {
+    return Slurp(coordinator_log_).find("worker spiffe://rtdiff/worker/w1 registered") !=
+           std::string::npos;
+  })) << Slurp(coordinator_log_);
+  EXPECT_EQ(Slurp(coordinator_log_).find("claimed-good"), std::string::npos);
+
+  auto client = SynthesisClient::Create(target_, Transport("ca", "client-trainer"));
+  ASSERT_TRUE(client.ok()) << client.status();
+  auto batch = (*client)->SynthesizeAll(Request(300), seconds(120));
+  ASSERT_TRUE(batch.ok()) << batch.status();
+  EXPECT_EQ(batch->size(), 300);
+  for (float v : batch->observations.data) ASSERT_TRUE(std::isfinite(v));
+
+  // The same request again gives the same bytes (TLS changes nothing in the stream).
+  auto again = (*client)->SynthesizeAll(Request(300), seconds(120));
+  ASSERT_TRUE(again.ok()) << again.status();
+  EXPECT_EQ(again->observations.data, batch->observations.data);
+  EXPECT_EQ(again->actions.data, batch->actions.data);
+
+  // A plaintext channel to the TLS port gets nowhere.
+  auto plain = grpc::CreateChannel(target_, grpc::InsecureChannelCredentials());
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + seconds(5));
+  v1::ListModelsResponse models;
+  EXPECT_EQ(v1::SynthesisService::NewStub(plain)
+                ->ListModels(&context, v1::ListModelsRequest(), &models)
+                .error_code(),
+            grpc::StatusCode::UNAVAILABLE);
+}
+
+TEST_F(TransportSecurityTest, WorkersWithoutAWorkerCertificateFromTheCaAreRefused) {
+  StartCoordinator(TlsFlags("ca", "coordinator"));
+  // A client identity from the right CA: the handshake passes, the gateway says no.
+  ChildProcess& client_cert = StartWorker(TlsFlags("ca", "client-trainer"), "client-cert");
+  // A worker identity from another CA: the handshake fails (and the worker cannot verify the
+  // coordinator either).
+  ChildProcess& stranger = StartWorker(TlsFlags("other", "worker-w1"), "stranger");
+  // Plaintext to the TLS port.
+  ChildProcess& plain = StartWorker({}, "plain");
+  EXPECT_TRUE(RefusalsReach("permission_denied", "worker_gateway", 1)) << Metrics();
+
+  // No certificate at all, by hand: Connect and FetchCheckpoint are UNAUTHENTICATED.
+  auto channel = ChannelWithoutCertificate(Path("ca/ca.pem"));
+  auto stub = v1::WorkerGateway::NewStub(channel);
+  {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + seconds(10));
+    v1::FetchCheckpointRequest request;
+    request.set_digest("0000");
+    auto reader = stub->FetchCheckpoint(&context, request);
+    v1::CheckpointChunk chunk;
+    EXPECT_FALSE(reader->Read(&chunk));
+    const grpc::Status status = reader->Finish();
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::UNAUTHENTICATED) << status.error_message();
+  }
+  {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + seconds(10));
+    auto stream = stub->Connect(&context);
+    v1::WorkerMessage hello;
+    hello.mutable_register_()->set_worker_id("sneaky");
+    stream->Write(hello);
+    v1::CoordinatorMessage reply;
+    EXPECT_FALSE(stream->Read(&reply));
+    EXPECT_EQ(stream->Finish().error_code(), grpc::StatusCode::UNAUTHENTICATED);
+  }
+  EXPECT_TRUE(RefusalsReach("unauthenticated", "worker_gateway", 2)) << Metrics();
+
+  // None of the three ever registered; the coordinator has no worker.
+  for (ChildProcess* w : {&client_cert, &stranger, &plain}) {
+    EXPECT_EQ(w->ReadLineStartingWith("rtdiff-worker", milliseconds(500)), "") << w->Stderr();
+    EXPECT_TRUE(w->running());
+  }
+  EXPECT_EQ(Sample(Metrics(), "rtdiff_workers_connected"), 0);
+  EXPECT_NE(client_cert.Stderr().find("PERMISSION_DENIED"), std::string::npos);
+}
+
+TEST_F(TransportSecurityTest, AWorkerIdentityMayNotCallSynthesisService) {
+  StartCoordinator(TlsFlags("ca", "coordinator"));
+  auto client = SynthesisClient::Create(target_, Transport("ca", "worker-w2"));
+  ASSERT_TRUE(client.ok());
+  auto models = (*client)->ListModels(seconds(10));
+  EXPECT_EQ(models.status().code(), absl::StatusCode::kPermissionDenied) << models.status();
+  EXPECT_NE(models.status().message().find("spiffe://rtdiff/worker/w2 is a worker identity"),
+            absl::string_view::npos);
+  auto batch = (*client)->SynthesizeAll(Request(10), seconds(10));
+  EXPECT_EQ(batch.status().code(), absl::StatusCode::kPermissionDenied) << batch.status();
+  EXPECT_TRUE(RefusalsReach("permission_denied", "synthesis", 2)) << Metrics();
+  // A client that shows no certificate may (tokens, not certificates, authenticate clients).
+  auto anonymous = v1::SynthesisService::NewStub(ChannelWithoutCertificate(Path("ca/ca.pem")));
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + seconds(10));
+  v1::ListModelsResponse list;
+  const grpc::Status status = anonymous->ListModels(&context, v1::ListModelsRequest(), &list);
+  EXPECT_TRUE(status.ok()) << status.error_message();
+  EXPECT_EQ(list.models_size(), 1);
+}
+
+TEST_F(TransportSecurityTest, TheHealthPortAnswersWithoutCredentialsAndServesNothingElse) {
+  StartCoordinator(TlsFlags("ca", "coordinator"));
+  EXPECT_EQ(testing::HealthStatus(health_target_, ""), testing::kNotServing);  // no worker yet
+  ChildProcess& worker = StartWorker(TlsFlags("ca", "worker-w1"), "health");
+  ASSERT_NE(worker.ReadLineStartingWith("rtdiff-worker", seconds(30)), "") << worker.Stderr();
+  EXPECT_TRUE(testing::WaitFor(
+      [&] { return testing::HealthStatus(health_target_, "") == testing::kServing; }));
+  EXPECT_EQ(testing::HealthStatus(health_target_, "rtdiff.v1.SynthesisService"), testing::kServing);
+
+  auto plain = grpc::CreateChannel(health_target_, grpc::InsecureChannelCredentials());
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + seconds(5));
+  v1::ListModelsResponse models;
+  EXPECT_EQ(v1::SynthesisService::NewStub(plain)
+                ->ListModels(&context, v1::ListModelsRequest(), &models)
+                .error_code(),
+            grpc::StatusCode::UNIMPLEMENTED);
+  grpc::ClientContext fetch_context;
+  fetch_context.set_deadline(std::chrono::system_clock::now() + seconds(5));
+  v1::FetchCheckpointRequest request;
+  auto reader = v1::WorkerGateway::NewStub(plain)->FetchCheckpoint(&fetch_context, request);
+  v1::CheckpointChunk chunk;
+  EXPECT_FALSE(reader->Read(&chunk));
+  EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::UNIMPLEMENTED);
+}
+
+TEST_F(TransportSecurityTest, ARotatedServerCertificateIsUsedByNewConnectionsWithoutARestart) {
+  // The coordinator reads its certificate from live/, re-checked every second. A client that
+  // trusts only the other CA fails until live/ holds the other CA's server certificate.
+  fs::create_directories(Path("live"));
+  for (const char* f : {"coordinator.pem", "coordinator.key", "ca.pem"}) {
+    fs::copy_file(Path(std::string("ca/") + f), Path(std::string("live/") + f),
+                  fs::copy_options::overwrite_existing);
+  }
+  StartCoordinator(
+      {"--tls-cert", Path("live/coordinator.pem"), "--tls-key", Path("live/coordinator.key"),
+       "--tls-ca", Path("live/ca.pem"), "--tls-refresh-seconds", "1"},
+      "rotate");
+  auto list = [&](const std::string& ca) {
+    auto stub = v1::SynthesisService::NewStub(ChannelWithoutCertificate(ca));
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + seconds(3));
+    v1::ListModelsResponse models;
+    return stub->ListModels(&context, v1::ListModelsRequest(), &models).error_code();
+  };
+  EXPECT_EQ(list(Path("ca/ca.pem")), grpc::StatusCode::OK);
+  EXPECT_EQ(list(Path("other/ca.pem")), grpc::StatusCode::UNAVAILABLE);
+
+  // Rotate as a Secret update does: new files renamed into place, key first.
+  for (const char* f : {"coordinator.key", "coordinator.pem"}) {
+    fs::copy_file(Path(std::string("other/") + f), Path(std::string("live/.") + f));
+    fs::rename(Path(std::string("live/.") + f), Path(std::string("live/") + f));
+  }
+  EXPECT_TRUE(testing::WaitFor([&] { return list(Path("other/ca.pem")) == grpc::StatusCode::OK; },
+                               seconds(20)))
+      << coordinator_->Stderr();
+  EXPECT_EQ(list(Path("ca/ca.pem")), grpc::StatusCode::UNAVAILABLE);
+  EXPECT_TRUE(coordinator_->running());
+}
+
+}  // namespace
+}  // namespace rtdiff
