@@ -3,7 +3,7 @@
 # health, reflection and Prometheus metrics. Torch-free: tests/server/coordinator_links_no_torch.sh.
 rtdiff_cc_library(NAME rtdiff_server
   SRCS model_repository.cc job_scheduler.cc worker_registry.cc synthesis_request.cc
-       synthesis_service.cc worker_gateway.cc metrics.cc access_policy.cc
+       synthesis_service.cc worker_gateway.cc metrics.cc access_policy.cc auth_tokens.cc
        coordinator.cc
   PUBLIC_DEPS rtdiff::wire rtdiff::transport rtdiff::checkpoint_manifest rtdiff::proto gRPC::grpc++
               absl::status

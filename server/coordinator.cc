@@ -116,6 +116,7 @@ struct Coordinator::Impl {
   std::unique_ptr<WorkerRegistry> registry;
   std::unique_ptr<SynthesisService> synthesis;
   std::unique_ptr<WorkerGateway> gateway;
+  std::unique_ptr<AuthTokens> tokens;
   std::unique_ptr<AccessPolicy> access;
   grpc::reflection::ProtoServerReflectionPlugin reflection;  // on the gRPC port only
   std::unique_ptr<grpc::Server> server;
@@ -190,6 +191,12 @@ absl::StatusOr<std::unique_ptr<Coordinator>> Coordinator::Start(const Coordinato
   access_options.require_identities = options.transport.tls();
   access_options.worker_path_prefix = options.worker_identity_prefix;
   access_options.metrics = &d->metrics;
+  if (!options.auth_tokens.empty()) {
+    absl::StatusOr<std::unique_ptr<AuthTokens>> tokens = AuthTokens::Open(options.auth_tokens);
+    if (!tokens.ok()) return tokens.status();
+    d->tokens = *std::move(tokens);
+    access_options.tokens = d->tokens.get();
+  }
   d->access = std::make_unique<AccessPolicy>(std::move(access_options));
   d->synthesis = std::make_unique<SynthesisService>(d->repository.get(), d->scheduler.get(),
                                                     &d->metrics, d->access.get());

@@ -39,6 +39,7 @@ struct CoordinatorOptions {
                                          // grpc.health.v1 (for probes); empty: none
   TransportOptions transport;            // TLS for the gRPC port (common/rpc/transport.h)
   std::string worker_identity_prefix = "/worker/";  // SPIFFE path of worker certificates
+  std::string auth_tokens;      // clients' bearer tokens (auth_tokens.h); empty: no token check
   int64_t max_requests = 64;    // Synthesize calls at once (RESOURCE_EXHAUSTED beyond)
   int64_t window = 4;           // jobs per request in flight or buffered
   int max_attempts = 3;         // attempts per job before ABORTED

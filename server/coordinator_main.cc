@@ -78,6 +78,9 @@ int main(int argc, char** argv) {
   app.add_option("--health-listen", options.health_listen,
                  "Plaintext HOST:PORT carrying only grpc.health.v1 (for probes)");
   rtdiff::AddTransportFlags(app, options.transport, "worker and client");
+  app.add_option("--auth-tokens", options.auth_tokens,
+                 "Clients' bearer tokens, one per line: NAME TOKEN models=A,B|* quota=N "
+                 "(docs/security.md); re-read on change");
   app.add_option("--worker-identity-prefix", options.worker_identity_prefix,
                  "With TLS: the SPIFFE ID path that makes a certificate a worker's")
       ->capture_default_str();
@@ -147,6 +150,9 @@ int main(int argc, char** argv) {
     const std::string health_host =
         rtdiff::ParseHostPort(options.health_listen, "--health-listen")->host;
     std::printf("health on %s:%d\n", health_host.c_str(), (*coordinator)->health_port());
+  }
+  if (options.auth_tokens.empty()) {
+    std::printf("no --auth-tokens: any client that reaches the port may synthesize\n");
   }
   if (!options.transport.tls()) {
     std::printf("plaintext gRPC%s: no TLS, no worker identities\n",

@@ -25,12 +25,13 @@ class SynthesizeReactor final : public grpc::ServerWriteReactor<v1::SynthesizeRe
                     JobScheduler* scheduler, CoordinatorMetrics* metrics)
       : context_(context), repository_(repository), scheduler_(scheduler), metrics_(metrics) {}
 
-  // Validates and admits `request` unless the access policy `refused` it; finishes the call at
-  // once on error.
+  // Validates and admits `request` unless the access policy refused it (`lease` is its verdict:
+  // the client's request slot, held until OnDone); finishes the call at once on error.
   void Begin(std::shared_ptr<SynthesizeReactor> self, const v1::SynthesizeRequest& request,
-             const absl::Status& refused) {
+             absl::StatusOr<AccessPolicy::RequestLease> lease) {
     self_ = std::move(self);
-    absl::StatusOr<std::string> id = refused.ok() ? Admit(request) : refused;
+    absl::StatusOr<std::string> id = lease.ok() ? Admit(request) : lease.status();
+    if (lease.ok()) lease_ = *std::move(lease);
     absl::MutexLock lock(&mu_);
     if (!id.ok()) {
       spdlog::info("Synthesize from {} refused: {}", context_->peer(), id.status().ToString());
@@ -91,6 +92,7 @@ class SynthesizeReactor final : public grpc::ServerWriteReactor<v1::SynthesizeRe
     if (metrics_ != nullptr) {
       metrics_->RequestFinished(status.code(), absl::ToDoubleSeconds(absl::Now() - started_));
     }
+    lease_.reset();
     self_.reset();  // may delete this
   }
 
@@ -145,6 +147,7 @@ class SynthesizeReactor final : public grpc::ServerWriteReactor<v1::SynthesizeRe
   CoordinatorMetrics* const metrics_;
   const absl::Time started_ = absl::Now();
   std::shared_ptr<SynthesizeReactor> self_;
+  AccessPolicy::RequestLease lease_;  // set in Begin, released in OnDone
   int64_t max_rows_ = 1;
 
   absl::Mutex mu_;
@@ -161,12 +164,17 @@ grpc::ServerUnaryReactor* SynthesisService::ListModels(grpc::CallbackServerConte
                                                        const v1::ListModelsRequest* /*request*/,
                                                        v1::ListModelsResponse* response) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
-  if (absl::Status access = access_->AuthorizeClient(*context); !access.ok()) {
-    reactor->Finish(ToGrpcStatus(access));
+  absl::StatusOr<std::shared_ptr<const TokenGrant>> grant = access_->AuthorizeClient(*context);
+  if (!grant.ok()) {
+    reactor->Finish(ToGrpcStatus(grant.status()));
     return reactor;
   }
   repository_->RequestRescan();
-  for (v1::ModelInfo& info : repository_->List()) *response->add_models() = std::move(info);
+  for (v1::ModelInfo& info : repository_->List()) {
+    if (*grant == nullptr || (*grant)->MayRead(info.name())) {
+      *response->add_models() = std::move(info);
+    }
+  }
   reactor->Finish(grpc::Status::OK);
   return reactor;
 }
@@ -175,7 +183,10 @@ grpc::ServerUnaryReactor* SynthesisService::GetModel(grpc::CallbackServerContext
                                                      const v1::GetModelRequest* request,
                                                      v1::ModelInfo* response) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
-  if (absl::Status access = access_->AuthorizeClient(*context); !access.ok()) {
+  absl::StatusOr<std::shared_ptr<const TokenGrant>> grant = access_->AuthorizeClient(*context);
+  absl::Status access =
+      grant.ok() ? access_->AuthorizeModel(grant->get(), request->model()) : grant.status();
+  if (!access.ok()) {
     reactor->Finish(ToGrpcStatus(access));
     return reactor;
   }
@@ -189,8 +200,16 @@ grpc::ServerWriteReactor<v1::SynthesizeResponse>* SynthesisService::Synthesize(
     grpc::CallbackServerContext* context, const v1::SynthesizeRequest* request) {
   auto reactor = std::make_shared<SynthesizeReactor>(context, repository_, scheduler_, metrics_);
   SynthesizeReactor* raw = reactor.get();
-  raw->Begin(std::move(reactor), *request, access_->AuthorizeClient(*context));
+  raw->Begin(std::move(reactor), *request, Authorize(*context, *request));
   return raw;
+}
+
+absl::StatusOr<AccessPolicy::RequestLease> SynthesisService::Authorize(
+    const grpc::CallbackServerContext& context, const v1::SynthesizeRequest& request) {
+  absl::StatusOr<std::shared_ptr<const TokenGrant>> grant = access_->AuthorizeClient(context);
+  if (!grant.ok()) return grant.status();
+  if (absl::Status s = access_->AuthorizeModel(grant->get(), request.model()); !s.ok()) return s;
+  return access_->AcquireRequest(*grant);
 }
 
 }  // namespace rtdiff::server

@@ -34,7 +34,7 @@ namespace rtdiff::server {
 class SynthesisService final : public v1::SynthesisService::CallbackService {
  public:
   SynthesisService(ModelRepository* repository, JobScheduler* scheduler,
-                   CoordinatorMetrics* metrics, const AccessPolicy* access)
+                   CoordinatorMetrics* metrics, AccessPolicy* access)
       : repository_(repository), scheduler_(scheduler), metrics_(metrics), access_(access) {}
 
   grpc::ServerUnaryReactor* ListModels(grpc::CallbackServerContext* context,
@@ -50,7 +50,11 @@ class SynthesisService final : public v1::SynthesisService::CallbackService {
   ModelRepository* const repository_;
   JobScheduler* const scheduler_;
   CoordinatorMetrics* const metrics_;
-  const AccessPolicy* const access_;  // every call is authorised first (AuthorizeClient)
+  // The access verdict of a Synthesize call: its client's request slot, or why it is refused.
+  absl::StatusOr<AccessPolicy::RequestLease> Authorize(const grpc::CallbackServerContext& context,
+                                                       const v1::SynthesizeRequest& request);
+
+  AccessPolicy* const access_;  // every call is authorised first
 };
 
 }  // namespace rtdiff::server

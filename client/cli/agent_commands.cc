@@ -103,7 +103,7 @@ void RegisterAgentCommands(CLI::App& app, int* exit_code) {
                     "Synthetic transitions (HDF5, e.g. from rtdiff synthesize)");
   train->add_option("--server", o.server,
                     "Coordinator HOST:PORT to stream synthetic transitions from");
-  AddTransportFlags(*train, o.transport, "the coordinator's");
+  AddTransportFlags(*train, o.transport, "the coordinator's", &o.token_file);
   train->add_option("--model", o.model, "With --server: model name[@version]");
   train->add_option("--num-transitions", o.num_transitions,
                     "With --server: transitions to request (M)");

@@ -36,6 +36,7 @@ struct SynthesizeFlags {
   int threads = 0;
   std::string server;
   TransportOptions transport;  // --tls-* / --insecure for --server
+  std::string token_file;      // --auth-token-file
   double deadline_s = 3600;
   std::string out;
 };
@@ -46,7 +47,7 @@ absl::Status RunRemote(const SynthesizeFlags& f, const SynthesisOptions& options
     return UsageError("--deadline", absl::StrCat("must be > 0 seconds, got ", f.deadline_s));
   }
   RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<SynthesisClient> client,
-                          SynthesisClient::Create(f.server, f.transport));
+                          SynthesisClient::Create(f.server, f.transport, f.token_file));
   absl::StatusOr<RemoteModelInfo> info = client->GetModel(f.model);
   if (!info.ok()) {
     return absl::Status(info.status().code(),
@@ -147,7 +148,7 @@ void RegisterSynthesizeCommand(CLI::App& app, int* exit_code) {
                   "Checkpoint directory, or with --server a model name (name or name@version)")
       ->required();
   cmd->add_option("--server", f->server, "Coordinator HOST:PORT: synthesize through the service");
-  AddTransportFlags(*cmd, f->transport, "the coordinator's");
+  AddTransportFlags(*cmd, f->transport, "the coordinator's", &f->token_file);
   cmd->add_option("--deadline", f->deadline_s, "Remote request deadline in seconds")
       ->default_val(3600);
   cmd->add_option("--num-transitions", f->num_transitions, "Exactly this many transitions")

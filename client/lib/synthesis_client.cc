@@ -4,7 +4,9 @@
 
 #include <thread>
 
+#include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
+#include "common/base/durable_file.h"
 #include "common/base/status_macros.h"
 #include "common/rpc/wire_format.h"
 #include "rtdiff/v1/synthesis.grpc.pb.h"
@@ -26,8 +28,18 @@ RemoteModelInfo FromWire(const v1::ModelInfo& m) {
   return info;
 }
 
-void SetDeadline(grpc::ClientContext& context, std::chrono::milliseconds deadline) {
-  context.set_deadline(std::chrono::system_clock::now() + deadline);
+absl::StatusOr<std::string> ReadToken(const std::string& path) {
+  absl::StatusOr<std::string> text = ReadFileBytes(path);
+  if (!text.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--auth-token-file ", path, ": ", text.status().message()));
+  }
+  const absl::string_view token = absl::StripAsciiWhitespace(*text);
+  if (token.empty() || token.find_first_of("\r\n \t") != absl::string_view::npos) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--auth-token-file ", path, ": expected one token on one line, without spaces"));
+  }
+  return std::string(token);
 }
 
 }  // namespace
@@ -35,18 +47,31 @@ void SetDeadline(grpc::ClientContext& context, std::chrono::milliseconds deadlin
 struct SynthesisClient::Impl {
   std::shared_ptr<grpc::Channel> channel;
   std::unique_ptr<v1::SynthesisService::Stub> stub;
+  std::string authorization;  // "Bearer TOKEN", or empty
+
+  // A deadline, and the token when there is one.
+  void Prepare(grpc::ClientContext& context, std::chrono::milliseconds deadline) const {
+    context.set_deadline(std::chrono::system_clock::now() + deadline);
+    if (!authorization.empty()) context.AddMetadata("authorization", authorization);
+  }
 };
 
 SynthesisClient::SynthesisClient(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 SynthesisClient::~SynthesisClient() = default;
 
 absl::StatusOr<std::unique_ptr<SynthesisClient>> SynthesisClient::Create(
-    const std::string& target, const TransportOptions& transport) {
+    const std::string& target, const TransportOptions& transport, const std::string& token_file) {
   if (target.empty()) return absl::InvalidArgumentError("server address is empty");
   RTDIFF_RETURN_IF_ERROR(ValidateTransport(transport, target, "server"));
+  std::string authorization;
+  if (!token_file.empty()) {
+    RTDIFF_ASSIGN_OR_RETURN(const std::string token, ReadToken(token_file));
+    authorization = "Bearer " + token;
+  }
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(16 << 20);
   auto impl = std::make_unique<Impl>();
+  impl->authorization = std::move(authorization);
   impl->channel = grpc::CreateCustomChannel(target, MakeChannelCredentials(transport), args);
   impl->stub = v1::SynthesisService::NewStub(impl->channel);
   return std::unique_ptr<SynthesisClient>(new SynthesisClient(std::move(impl)));
@@ -55,7 +80,7 @@ absl::StatusOr<std::unique_ptr<SynthesisClient>> SynthesisClient::Create(
 absl::StatusOr<std::vector<RemoteModelInfo>> SynthesisClient::ListModels(
     std::chrono::milliseconds deadline) {
   grpc::ClientContext context;
-  SetDeadline(context, deadline);
+  impl_->Prepare(context, deadline);
   v1::ListModelsResponse response;
   RTDIFF_RETURN_IF_ERROR(
       FromGrpcStatus(impl_->stub->ListModels(&context, v1::ListModelsRequest(), &response)));
@@ -67,7 +92,7 @@ absl::StatusOr<std::vector<RemoteModelInfo>> SynthesisClient::ListModels(
 absl::StatusOr<RemoteModelInfo> SynthesisClient::GetModel(const std::string& model,
                                                           std::chrono::milliseconds deadline) {
   grpc::ClientContext context;
-  SetDeadline(context, deadline);
+  impl_->Prepare(context, deadline);
   v1::GetModelRequest request;
   request.set_model(model);
   v1::ModelInfo response;
@@ -93,7 +118,7 @@ absl::StatusOr<RemoteSynthesisSummary> SynthesisClient::Synthesize(
     for (uint8_t t : request.initial_terminal) states->add_terminal(t != 0);
   }
   grpc::ClientContext context;
-  SetDeadline(context, deadline);
+  impl_->Prepare(context, deadline);
   // A watcher turns `cancel` into TryCancel (the stream read blocks otherwise).
   std::atomic<bool> done{false};
   std::thread watcher;

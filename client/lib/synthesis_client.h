@@ -50,9 +50,12 @@ class SynthesisClient {
   // A client for the coordinator at `target` ("host:port"). Does not connect until the first call.
   // TLS when `transport` names the files (the server verified against its CA, this client's
   // certificate shown); plaintext only to loopback unless transport.insecure. INVALID_ARGUMENT /
-  // FAILED_PRECONDITION as ValidateTransport says.
+  // FAILED_PRECONDITION as ValidateTransport says. With `token_file`, every call carries
+  // `authorization: Bearer <the file's one line>` (INVALID_ARGUMENT naming the file when it is
+  // unreadable, empty or holds more than one line).
   [[nodiscard]] static absl::StatusOr<std::unique_ptr<SynthesisClient>> Create(
-      const std::string& target, const TransportOptions& transport = {});
+      const std::string& target, const TransportOptions& transport = {},
+      const std::string& token_file = "");
   ~SynthesisClient();
 
   [[nodiscard]] absl::StatusOr<std::vector<RemoteModelInfo>> ListModels(

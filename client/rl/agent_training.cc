@@ -163,7 +163,7 @@ absl::StatusOr<std::unique_ptr<SyntheticStream>> OpenStream(const AgentTrainingO
                                                             const std::string& env_name,
                                                             TransitionStore* store) {
   RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<SynthesisClient> client,
-                          SynthesisClient::Create(o.server, o.transport));
+                          SynthesisClient::Create(o.server, o.transport, o.token_file));
   absl::StatusOr<RemoteModelInfo> info = client->GetModel(o.model, std::chrono::seconds(10));
   if (!info.ok()) {
     return absl::Status(info.status().code(),

@@ -5,13 +5,20 @@
 #define RTDIFF_COMMON_RPC_TRANSPORT_FLAGS_H_
 
 #include <CLI/CLI.hpp>
+#include <string>
 
 #include "common/rpc/transport.h"
 
 namespace rtdiff {
 
-// `peer` says whom the certificate is shown to and whose CA is trusted, for the help text.
-inline void AddTransportFlags(CLI::App& app, TransportOptions& options, const char* peer) {
+// `peer` says whom the certificate is shown to and whose CA is trusted, for the help text. A
+// client also gets --auth-token-file when `token_file` is given.
+inline void AddTransportFlags(CLI::App& app, TransportOptions& options, const char* peer,
+                              std::string* token_file = nullptr) {
+  if (token_file != nullptr) {
+    app.add_option("--auth-token-file", *token_file,
+                   "File holding the bearer token the coordinator's --auth-tokens lists");
+  }
   app.add_option("--tls-cert", options.tls_cert,
                  "PEM certificate chain of this process (TLS; with --tls-key and --tls-ca)");
   app.add_option("--tls-key", options.tls_key, "PEM private key of --tls-cert");

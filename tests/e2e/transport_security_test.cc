@@ -68,6 +68,9 @@ ProcessRun RunToEnd(const std::string& binary, const std::vector<std::string>& a
   return run;
 }
 
+constexpr char kTrainerToken[] = "trainer-0123456789abcdef";
+constexpr char kAnalystToken[] = "analyst-fedcba9876543210";
+
 class TransportSecurityTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
@@ -83,6 +86,15 @@ class TransportSecurityTest : public ::testing::Test {
     server::testing::TestCheckpointOptions ckpt;
     ckpt.with_ood_file = false;
     server::testing::WriteTestCheckpoint(Path("repo/tiny/1"), ckpt);
+    ckpt.seed = 2;
+    server::testing::WriteTestCheckpoint(Path("repo/other/1"), ckpt);
+    // Two clients: trainer may read tiny, one call at a time; analyst may read other.
+    std::ofstream(Path("tokens")) << "# clients\n"
+                                  << "trainer " << kTrainerToken << " models=tiny quota=1\n"
+                                  << "analyst " << kAnalystToken << " models=other quota=2\n";
+    std::ofstream(Path("trainer.token")) << kTrainerToken << "\n";
+    std::ofstream(Path("analyst.token")) << kAnalystToken;
+    std::ofstream(Path("wrong.token")) << "not-a-token-of-this-coordinator";
   }
   static void TearDownTestSuite() {
     fs::remove_all(*root_);
@@ -326,7 +338,102 @@ TEST_F(TransportSecurityTest, AWorkerIdentityMayNotCallSynthesisService) {
   v1::ListModelsResponse list;
   const grpc::Status status = anonymous->ListModels(&context, v1::ListModelsRequest(), &list);
   EXPECT_TRUE(status.ok()) << status.error_message();
-  EXPECT_EQ(list.models_size(), 1);
+  EXPECT_EQ(list.models_size(), 2);  // tiny and other
+}
+
+TEST_F(TransportSecurityTest, ClientsNeedAValidTokenForTheirModelsAndStayWithinTheirQuota) {
+  std::vector<std::string> flags = TlsFlags("ca", "coordinator");
+  flags.insert(flags.end(), {"--auth-tokens", Path("tokens")});
+  StartCoordinator(flags, "tokens");
+  ChildProcess& worker = StartWorker(TlsFlags("ca", "worker-w1"), "tokens");
+  ASSERT_NE(worker.ReadLineStartingWith("rtdiff-worker", seconds(30)), "") << worker.Stderr();
+  auto client = [&](const std::string& token_file) {
+    auto c = SynthesisClient::Create(target_, Transport("ca", "client-trainer"),
+                                     token_file.empty() ? "" : Path(token_file));
+    EXPECT_TRUE(c.ok()) << c.status();
+    return std::move(c).value();
+  };
+
+  // No token, or one the file does not hold: UNAUTHENTICATED.
+  for (const std::string file : {"", "wrong.token"}) {
+    auto models = client(file)->ListModels(seconds(10));
+    EXPECT_EQ(models.status().code(), absl::StatusCode::kUnauthenticated)
+        << file << ": " << models.status();
+  }
+  EXPECT_TRUE(RefusalsReach("unauthenticated", "synthesis", 2)) << Metrics();
+
+  // A token sees and reads only its models.
+  auto analyst = client("analyst.token");
+  auto listed = analyst->ListModels(seconds(10));
+  ASSERT_TRUE(listed.ok()) << listed.status();
+  ASSERT_EQ(listed->size(), 1u);
+  EXPECT_EQ(listed->front().name, "other");
+  EXPECT_EQ(analyst->GetModel("tiny", seconds(10)).status().code(),
+            absl::StatusCode::kPermissionDenied);
+  auto denied = analyst->SynthesizeAll(Request(10), seconds(10));
+  EXPECT_EQ(denied.status().code(), absl::StatusCode::kPermissionDenied) << denied.status();
+  EXPECT_NE(denied.status().message().find("client analyst may not read model 'tiny'"),
+            absl::string_view::npos);
+
+  // trainer's quota is one call: hold one (read one message, then stop reading) and the next is
+  // RESOURCE_EXHAUSTED, while analyst is still served.
+  grpc::SslCredentialsOptions ssl;
+  ssl.pem_root_certs = Slurp(Path("ca/ca.pem"));
+  auto stub =
+      v1::SynthesisService::NewStub(grpc::CreateChannel(target_, grpc::SslCredentials(ssl)));
+  grpc::ClientContext held;
+  held.AddMetadata("authorization", std::string("Bearer ") + kTrainerToken);
+  held.set_deadline(std::chrono::system_clock::now() + seconds(60));
+  v1::SynthesizeRequest big;
+  big.set_model("tiny");
+  big.set_num_transitions(1000000);
+  big.mutable_options()->set_ood_truncation(false);
+  big.mutable_options()->set_sampling_steps(4);
+  auto reader = stub->Synthesize(&held, big);
+  v1::SynthesizeResponse first;
+  ASSERT_TRUE(reader->Read(&first));
+  auto trainer = client("trainer.token");
+  auto over = trainer->SynthesizeAll(Request(10), seconds(10));
+  EXPECT_EQ(over.status().code(), absl::StatusCode::kResourceExhausted) << over.status();
+  EXPECT_NE(over.status().message().find("client trainer has 1 Synthesize calls in flight"),
+            absl::string_view::npos);
+  RemoteSynthesisRequest other = Request(50);
+  other.model = "other";
+  auto served = analyst->SynthesizeAll(other, seconds(60));
+  ASSERT_TRUE(served.ok()) << served.status();
+  EXPECT_EQ(served->size(), 50);
+
+  // Cancelling the held call frees trainer's slot.
+  held.TryCancel();
+  (void)reader->Finish();
+  EXPECT_TRUE(testing::WaitFor(
+      [&] { return trainer->SynthesizeAll(Request(10), seconds(30)).ok(); }, seconds(20)));
+
+  // The CLI takes the token from a file.
+  const ProcessRun cli = RunToEnd(
+      kRtdiff,
+      [&] {
+        std::vector<std::string> args{"synthesize",
+                                      "--server",
+                                      target_,
+                                      "--model",
+                                      "tiny",
+                                      "--num-transitions",
+                                      "40",
+                                      "--no-ood",
+                                      "--steps",
+                                      "4",
+                                      "--auth-token-file",
+                                      Path("trainer.token"),
+                                      "--out",
+                                      Path("cli.hdf5")};
+        const std::vector<std::string> tls = TlsFlags("ca", "client-trainer");
+        args.insert(args.end(), tls.begin(), tls.end());
+        return args;
+      }(),
+      Path("cli-token.log"));
+  EXPECT_EQ(cli.code, 0) << cli.output;
+  EXPECT_TRUE(fs::exists(Path("cli.hdf5")));
 }
 
 TEST_F(TransportSecurityTest, TheHealthPortAnswersWithoutCredentialsAndServesNothingElse) {
