@@ -5,8 +5,12 @@
 # analyse what came back, print a summary, and shut everything down. A few minutes on a 2-core
 # machine. Outputs go to ${RTDIFF_QUICKSTART_DIR:-out/quickstart}.
 #
+# The service runs as it would on a network (docs/security.md): TLS with certificates from
+# deploy/make_certs.sh, workers known by their SPIFFE certificates, the client with a bearer token.
+#
 # Knobs (environment): RTDIFF_QUICKSTART_TRAIN_STEPS (default 16000), RTDIFF_QUICKSTART_TRANSITIONS
-# (default 20000), RTDIFF_QUICKSTART_PORT (default 0: any free port).
+# (default 20000), RTDIFF_QUICKSTART_PORT (default 0: any free port), RTDIFF_QUICKSTART_INSECURE=1
+# (plaintext on loopback, no certificates or tokens; said so in the output).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # Only the three binaries it runs (not the test suite).
@@ -17,6 +21,7 @@ OUT="${RTDIFF_QUICKSTART_DIR:-out/quickstart}"
 TRAIN_STEPS="${RTDIFF_QUICKSTART_TRAIN_STEPS:-16000}"
 TRANSITIONS="${RTDIFF_QUICKSTART_TRANSITIONS:-20000}"
 PORT="${RTDIFF_QUICKSTART_PORT:-0}"
+INSECURE="${RTDIFF_QUICKSTART_INSECURE:-0}"
 mkdir -p "$OUT"
 DATA="$OUT/maze2d-umaze.hdf5"
 MODEL="$OUT/repo/umaze/1"
@@ -51,24 +56,46 @@ echo "== 2. Train a small reverse model (horizon 32, state increments, width 256
 "$BIN/rtdiff" train --data "$DATA" --out "$MODEL" --overwrite --direction reverse --horizon 32 \
   --width 256 --depth 3 --steps "$TRAIN_STEPS" --seed 0 | tail -n 3
 
-echo "== 3. Start a coordinator and two workers on 127.0.0.1"
+CERTS="$OUT/certs"
+coordinator_security=()
+client_security=()
+worker_flags() { :; }
+if [ "$INSECURE" = 1 ]; then
+  echo "== 3. Start a coordinator and two workers on 127.0.0.1 (RTDIFF_QUICKSTART_INSECURE=1: plaintext, no certificates, no tokens)"
+else
+  echo "== 3. Start a coordinator and two workers on 127.0.0.1 (TLS, worker certificates, a client token)"
+  bash deploy/make_certs.sh "$CERTS" --worker quickstart-1 --worker quickstart-2 --client trainer
+  token=$(od -An -N16 -tx1 /dev/urandom | tr -d ' \n')
+  (umask 077 && printf 'trainer %s models=umaze quota=4\n' "$token" > "$CERTS/auth-tokens" &&
+    printf '%s\n' "$token" > "$CERTS/trainer.token")
+  coordinator_security=(--tls-cert "$CERTS/coordinator.pem" --tls-key "$CERTS/coordinator.key"
+    --tls-ca "$CERTS/ca.pem" --auth-tokens "$CERTS/auth-tokens")
+  client_security=(--tls-cert "$CERTS/client-trainer.pem" --tls-key "$CERTS/client-trainer.key"
+    --tls-ca "$CERTS/ca.pem" --auth-token-file "$CERTS/trainer.token")
+  worker_flags() {
+    echo --tls-cert "$CERTS/worker-$1.pem" --tls-key "$CERTS/worker-$1.key" --tls-ca "$CERTS/ca.pem"
+  }
+fi
 "$BIN/rtdiff-coordinator" --listen "127.0.0.1:$PORT" --model-repo "$OUT/repo" \
-  --metrics-listen 127.0.0.1:0 > "$OUT/coordinator.out" 2> "$OUT/coordinator.err" &
+  --metrics-listen 127.0.0.1:0 "${coordinator_security[@]}" \
+  > "$OUT/coordinator.out" 2> "$OUT/coordinator.err" &
 pids+=($!)
 address=$(wait_for_line "$OUT/coordinator.out" "rtdiff-coordinator listening on" | awk '{print $NF}')
 metrics=$(wait_for_line "$OUT/coordinator.out" "metrics on" | awk '{print $NF}')
 echo "coordinator at $address (metrics at http://$metrics/metrics)"
 for i in 1 2; do
+  # shellcheck disable=SC2046 # worker_flags prints paths without spaces
   "$BIN/rtdiff-worker" --coordinator "$address" --threads 1 --slots 1 \
-    --cache-dir "$OUT/worker-cache-$i" --worker-id "quickstart-$i" \
+    --cache-dir "$OUT/worker-cache-$i" --worker-id "quickstart-$i" $(worker_flags "quickstart-$i") \
     > "$OUT/worker-$i.out" 2> "$OUT/worker-$i.err" &
   pids+=($!)
   wait_for_line "$OUT/worker-$i.out" "rtdiff-worker"
 done
 
 echo "== 4. Synthesize $TRANSITIONS transitions through the service"
-"$BIN/rtdiff" synthesize --server "$address" --model umaze --num-transitions "$TRANSITIONS" \
-  --seed 1 --steps 32 --threads 1 --out "$OUT/aug.hdf5" | tee "$OUT/synthesize.log" | tail -n 1
+"$BIN/rtdiff" synthesize --server "$address" "${client_security[@]}" --model umaze \
+  --num-transitions "$TRANSITIONS" --seed 1 --steps 32 --threads 1 --out "$OUT/aug.hdf5" |
+  tee "$OUT/synthesize.log" | tail -n 1
 
 echo "== 5. Analyse the synthetic transitions against the dataset"
 "$BIN/rtdiff" analyze --model "$MODEL" --data "$DATA" --synthetic "$OUT/aug.hdf5" \
@@ -97,3 +124,8 @@ print(f"step length      {analysis['step_length_ratio']:.2f}x the dataset's ({an
 print(f"throughput       {rate.group(1) if rate else '?'} transitions/s through coordinator + 2 workers")
 print(f"files            {sys.argv[1].rsplit('/', 1)[0]}/aug.hdf5, trajectories.png")
 PY
+if [ "$INSECURE" = 1 ]; then
+  echo "security         none: plaintext on loopback (RTDIFF_QUICKSTART_INSECURE=1)"
+else
+  echo "security         TLS; workers by SPIFFE certificate; client token (certificates in $CERTS)"
+fi

@@ -39,7 +39,7 @@ struct AccessPolicyOptions {
   bool require_identities = false;              // the gRPC port is TLS
   std::string worker_path_prefix = "/worker/";  // --worker-identity-prefix
   CoordinatorMetrics* metrics = nullptr;        // not owned; may be null
-  AuthTokens* tokens = nullptr;                  // not owned; null = no token check
+  AuthTokens* tokens = nullptr;                 // not owned; null = no token check
 };
 
 class AccessPolicy {

@@ -3,10 +3,12 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <cmath>
 #include <random>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "common/base/status_macros.h"
 #include "common/rpc/job_assignment.h"
 #include "common/rpc/wire_format.h"
 
@@ -32,6 +34,33 @@ absl::Status CheckTrajectories(const TransitionBatch& batch) {
   return absl::OkStatus();
 }
 
+// Rows [from, size) of a worker's result: finite values, 0/1 flags.
+absl::Status CheckValues(const TransitionBatch& batch, int64_t from) {
+  auto finite = [&](const FloatMatrix& m, const char* field) -> absl::Status {
+    for (int64_t i = from * m.cols; i < static_cast<int64_t>(m.data.size()); ++i) {
+      if (!std::isfinite(m.data[static_cast<size_t>(i)])) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(field, " of transition ", i / m.cols, " is not finite"));
+      }
+    }
+    return absl::OkStatus();
+  };
+  RTDIFF_RETURN_IF_ERROR(finite(batch.observations, "observations"));
+  RTDIFF_RETURN_IF_ERROR(finite(batch.actions, "actions"));
+  RTDIFF_RETURN_IF_ERROR(finite(batch.next_observations, "next_observations"));
+  for (int64_t i = from; i < batch.size(); ++i) {
+    const size_t k = static_cast<size_t>(i);
+    if (!std::isfinite(batch.rewards[k])) {
+      return absl::InvalidArgumentError(absl::StrCat("reward of transition ", i, " is not finite"));
+    }
+    if (batch.terminals[k] > 1 || batch.timeouts[k] > 1) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("terminal/timeout flags of transition ", i, " are not 0 or 1"));
+    }
+  }
+  return absl::OkStatus();
+}
+
 absl::StatusCode WorkerCode(int32_t code) {
   if (code <= 0 || code > static_cast<int32_t>(absl::StatusCode::kUnauthenticated)) {
     return absl::StatusCode::kInternal;
@@ -44,6 +73,7 @@ absl::StatusCode WorkerCode(int32_t code) {
 void JobScheduler::Effects::Run() {
   for (auto& [channel, message] : sends) channel->Send(std::move(message));
   for (const std::shared_ptr<RequestObserver>& observer : wakes) observer->OnOutputReady();
+  for (auto& [channel, status] : closes) channel->Close(status);
 }
 
 absl::StatusOr<std::unique_ptr<JobScheduler>> JobScheduler::Create(JobSchedulerOptions options) {
@@ -474,20 +504,32 @@ void JobScheduler::OnResult(WorkerSession session, const v1::JobResultChunk& chu
     Request* r = nullptr;
     Job* job = LiveAttempt(session, chunk.job_id(), &r);
     if (job == nullptr) return;
+    const int64_t rows_before = job->result.size();
     absl::Status status =
         chunk.has_batch() ? AppendWireBatch(chunk.batch(), 0, &job->result) : absl::OkStatus();
+    const int64_t max_records =
+        r->spec.options.states_per_job() * r->spec.options.noises_per_state();
     if (status.ok() && job->result.size() > r->spec.max_transitions_per_job()) {
       status = absl::InvalidArgumentError(absl::StrCat("result has ", job->result.size(),
                                                        " transitions, a job yields at most ",
                                                        r->spec.max_transitions_per_job()));
+    } else if (status.ok() && static_cast<int64_t>(job->result.trajectories.size()) > max_records) {
+      status = absl::InvalidArgumentError(
+          absl::StrCat("result has ", job->result.trajectories.size(),
+                       " trajectory records, a job has at most ", max_records));
     }
+    if (status.ok()) status = CheckValues(job->result, rows_before);
     if (status.ok() && chunk.last()) status = CheckTrajectories(job->result);
     if (!status.ok()) {
       EndAttempt(chunk.job_id());
       if (options_.metrics != nullptr) options_.metrics->JobEnded(JobOutcome::kFailed);
       job->avoid = session;
-      Retry(*r, *job,
-            absl::InvalidArgumentError(absl::StrCat("malformed result: ", status.message())), fx);
+      const std::string why = absl::StrCat("malformed result: ", status.message());
+      Worker& worker = workers_.at(session);
+      spdlog::warn("worker {}: {}; disconnecting it", worker.name, why);
+      fx.closes.emplace_back(worker.channel,
+                             absl::InvalidArgumentError(absl::StrCat("disconnected: ", why)));
+      Retry(*r, *job, absl::InvalidArgumentError(why), fx);
     } else if (chunk.last()) {
       EndAttempt(chunk.job_id());
       job->state = JobState::kDone;

@@ -18,6 +18,10 @@
 //     coordinator did not cancel that attempt, so it is retried).
 //   - Messages for an attempt that is no longer current (cancelled, superseded, its worker
 //     dropped) are ignored.
+//   - A malformed result — arrays that disagree, more than K·n·L transitions or K·n trajectory
+//     records, a NaN or infinite value, a terminal or timeout flag other than 0/1, trajectories
+//     that do not tile the transitions — re-queues the job on another worker and disconnects the
+//     worker that sent it (its other jobs are re-queued too when its stream closes).
 //   - Completed jobs are delivered strictly in index order; the job that reaches N is cut with
 //     TransitionBatch::Append, exactly as Synthesizer::Synthesize does, so the stream is the same
 //     whichever workers ran which jobs. When N is reached the remaining jobs are cancelled on
@@ -211,6 +215,8 @@ class JobScheduler {
   struct Effects {
     std::vector<std::pair<std::shared_ptr<WorkerChannel>, v1::CoordinatorMessage>> sends;
     std::vector<std::shared_ptr<RequestObserver>> wakes;
+    // Workers to disconnect (a malformed result): after the sends.
+    std::vector<std::pair<std::shared_ptr<WorkerChannel>, absl::Status>> closes;
     void Run();
   };
 

@@ -31,9 +31,9 @@ absl::StatusOr<WorkerSession> WorkerRegistry::Register(const v1::RegisterWorker&
   if (registration.worker_id().empty()) {
     return absl::InvalidArgumentError("RegisterWorker.worker_id must not be empty");
   }
-  if (registration.slots() < 1) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("RegisterWorker.slots must be >= 1, got ", registration.slots()));
+  if (registration.slots() < 1 || registration.slots() > kMaxWorkerSlots) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "RegisterWorker.slots must be in 1..", kMaxWorkerSlots, ", got ", registration.slots()));
   }
   absl::MutexLock lock(&mu_);
   for (auto it = workers_.begin(); it != workers_.end(); ++it) {

@@ -32,6 +32,9 @@ namespace rtdiff::server {
 
 // The coordinator ↔ worker protocol version this build speaks (RegisterWorker.protocol_version).
 inline constexpr int kWorkerProtocolVersion = 1;
+// The most job slots a worker may claim (rtdiff-worker's --slots allows 1..256): a registration
+// claiming more, to draw every job to itself, is refused.
+inline constexpr int kMaxWorkerSlots = 256;
 
 struct WorkerInfo {
   WorkerSession session = 0;
@@ -62,7 +65,7 @@ class WorkerRegistry {
 
   // Registers a worker whose stream is `channel`. FAILED_PRECONDITION naming the version when
   // protocol_version is not kWorkerProtocolVersion; INVALID_ARGUMENT naming the field for an
-  // empty worker_id or slots < 1. Nothing is registered on error.
+  // empty worker_id or slots outside 1..kMaxWorkerSlots. Nothing is registered on error.
   [[nodiscard]] absl::StatusOr<WorkerSession> Register(const v1::RegisterWorker& registration,
                                                        std::shared_ptr<WorkerChannel> channel);
   void Heartbeat(WorkerSession session, const v1::Heartbeat& heartbeat);

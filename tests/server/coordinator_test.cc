@@ -21,6 +21,7 @@
 #include "common/synthesis/synthesizer.h"
 #include "rtdiff/v1/synthesis.grpc.pb.h"
 #include "rtdiff/v1/worker.grpc.pb.h"
+#include "server/worker_registry.h"
 #include "tests/server/test_checkpoint.h"
 #include "tests/support/probes.h"
 
@@ -383,6 +384,26 @@ TEST_F(CoordinatorTest, ConnectRefusesAnotherProtocolVersionAndAnythingBeforeReg
   const grpc::Status status = stream->Finish();
   EXPECT_EQ(status.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
   EXPECT_NE(status.error_message().find("register"), std::string::npos);
+
+  // A worker claiming more slots than any rtdiff-worker may have (to draw every job) is refused.
+  for (int slots : {0, kMaxWorkerSlots + 1}) {
+    grpc::ClientContext greedy_context;
+    greedy_context.set_deadline(In(seconds(10)));
+    auto greedy = gateway->Connect(&greedy_context);
+    v1::WorkerMessage hello;
+    hello.mutable_register_()->set_worker_id("greedy");
+    hello.mutable_register_()->set_protocol_version(kWorkerProtocolVersion);
+    hello.mutable_register_()->set_slots(slots);
+    greedy->Write(hello);
+    v1::CoordinatorMessage reply;
+    while (greedy->Read(&reply)) {
+    }
+    const grpc::Status refused = greedy->Finish();
+    EXPECT_EQ(refused.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << slots;
+    EXPECT_NE(refused.error_message().find("RegisterWorker.slots must be in 1..256"),
+              std::string::npos)
+        << refused.error_message();
+  }
 }
 
 TEST_F(CoordinatorTest, SynthesizeRefusesBadRequestsWithTheirStatus) {

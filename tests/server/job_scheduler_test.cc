@@ -3,6 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
+#include <functional>
+#include <limits>
 #include <map>
 #include <random>
 
@@ -343,6 +346,54 @@ TEST_F(JobSchedulerTest, MalformedResultIsAFailedAttempt) {
   bad.set_last(true);
   s->OnResult(1, bad);
   EXPECT_EQ(w->Assigned(), (std::vector<std::string>{"r-1/0/1", "r-1/0/2"}));
+  EXPECT_EQ(w->closed.code(), absl::StatusCode::kInvalidArgument);  // and its sender disconnected
+}
+
+// A result a real worker cannot produce: the job runs again on the other worker, the sender is
+// disconnected, and the output is what the honest worker computed, byte for byte.
+TEST_F(JobSchedulerTest, NonFiniteValuesBadFlagsOrTooManyRecordsDisconnectTheWorker) {
+  struct Case {
+    const char* name;
+    std::function<void(TransitionBatch&)> spoil;
+    const char* message;
+  };
+  const std::vector<Case> cases = {
+      {"NaN observation", [](TransitionBatch& b) { b.observations.data[3] = std::nanf(""); },
+       "observations of transition 1 is not finite"},
+      {"infinite reward",
+       [](TransitionBatch& b) { b.rewards[4] = std::numeric_limits<float>::infinity(); },
+       "reward of transition 4 is not finite"},
+      {"NaN next state", [](TransitionBatch& b) { b.next_observations.data[0] = std::nanf(""); },
+       "next_observations of transition 0 is not finite"},
+      {"flag 2", [](TransitionBatch& b) { b.terminals[2] = 2; }, "are not 0 or 1"},
+      {"11 records for K·n = 10",
+       [](TransitionBatch& b) { b = JobOutput(0, std::vector<int64_t>(11, 1)); },
+       "11 trajectory records, a job has at most 10"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    auto s = Make();
+    auto bad = AddWorker(*s, 1, 1);
+    auto good = AddWorker(*s, 2, 1);
+    const std::string id = Add(*s, Spec(10));
+    ASSERT_EQ(bad->Assigned(), (std::vector<std::string>{"r-1/0/1"}));
+    TransitionBatch spoiled = JobOutput(0, kTen);
+    c.spoil(spoiled);
+    for (const v1::JobResultChunk& chunk : Chunks("r-1/0/1", spoiled, /*max_rows=*/100)) {
+      s->OnResult(1, chunk);
+    }
+    EXPECT_EQ(bad->closed.code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_NE(bad->closed.message().find(c.message), absl::string_view::npos) << bad->closed;
+    s->RemoveWorker(1, "disconnected");  // what the closed stream leads to
+    ASSERT_FALSE(good->Assigned().empty());
+    const std::string retry = good->Assigned().front();
+    EXPECT_EQ(retry, "r-1/0/2");
+    Complete(*s, 2, retry, JobOutput(0, kTen));
+    Drained d = Drain(*s, id);
+    ASSERT_EQ(d.batches.size(), 1u);
+    EXPECT_EQ(d.batches[0].batch.observations.data, JobOutput(0, kTen).observations.data);
+    EXPECT_TRUE(d.summary.has_value());
+  }
 }
 
 TEST_F(JobSchedulerTest, CancellingARequestCancelsItsJobsOnTheWorkersAndIgnoresLateResults) {
