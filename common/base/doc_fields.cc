@@ -11,21 +11,77 @@ namespace rtdiff {
 
 using json = nlohmann::json;
 
-absl::StatusOr<json> ParseCbor(const std::string& bytes, const std::string& source) {
-  try {
-    return json::from_cbor(bytes.begin(), bytes.end(), /*strict=*/true);
-  } catch (const json::exception& e) {
-    return absl::FailedPreconditionError(
-        absl::StrCat(source, ": not a valid (or a truncated) CBOR document: ", e.what()));
+namespace {
+
+// nlohmann's DOM builder behind a nesting limit: the CBOR reader recurses once per level, so a
+// small file of deeply nested arrays would otherwise overflow the stack. Returning false from a
+// start_* event stops the reader there.
+class DepthLimitedSax final : public nlohmann::json_sax<json> {
+ public:
+  explicit DepthLimitedSax(json& out) : dom_(out, /*allow_exceptions=*/false) {}
+  bool too_deep() const { return too_deep_; }
+  const std::string& error() const { return error_; }
+
+  bool null() override { return dom_.null(); }
+  bool boolean(bool v) override { return dom_.boolean(v); }
+  bool number_integer(number_integer_t v) override { return dom_.number_integer(v); }
+  bool number_unsigned(number_unsigned_t v) override { return dom_.number_unsigned(v); }
+  bool number_float(number_float_t v, const string_t& s) override {
+    return dom_.number_float(v, s);
   }
+  bool string(string_t& v) override { return dom_.string(v); }
+  bool binary(binary_t& v) override { return dom_.binary(v); }
+  bool start_object(std::size_t n) override { return Enter() && dom_.start_object(n); }
+  bool key(string_t& v) override { return dom_.key(v); }
+  bool end_object() override {
+    --depth_;
+    return dom_.end_object();
+  }
+  bool start_array(std::size_t n) override { return Enter() && dom_.start_array(n); }
+  bool end_array() override {
+    --depth_;
+    return dom_.end_array();
+  }
+  bool parse_error(std::size_t, const std::string&, const nlohmann::detail::exception& e) override {
+    error_ = e.what();
+    return false;
+  }
+
+ private:
+  bool Enter() {
+    if (++depth_ > kMaxDocumentDepth) too_deep_ = true;
+    return !too_deep_;
+  }
+  nlohmann::detail::json_sax_dom_parser<json> dom_;
+  int depth_ = 0;
+  bool too_deep_ = false;
+  std::string error_;
+};
+
+absl::StatusOr<json> ParseLimited(const std::string& bytes, nlohmann::json::input_format_t format,
+                                  const std::string& source, const char* what) {
+  json out;
+  DepthLimitedSax sax(out);
+  const bool ok = json::sax_parse(bytes.begin(), bytes.end(), &sax, format, /*strict=*/true);
+  if (sax.too_deep()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(source, ": ", what, " nested deeper than ", kMaxDocumentDepth, " levels"));
+  }
+  if (!ok || !sax.error().empty()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(source, ": not a valid (or a truncated) ", what, " document: ", sax.error()));
+  }
+  return out;
+}
+
+}  // namespace
+
+absl::StatusOr<json> ParseCbor(const std::string& bytes, const std::string& source) {
+  return ParseLimited(bytes, nlohmann::json::input_format_t::cbor, source, "CBOR");
 }
 
 absl::StatusOr<json> ParseJson(const std::string& text, const std::string& source) {
-  try {
-    return json::parse(text);
-  } catch (const json::exception& e) {
-    return absl::FailedPreconditionError(absl::StrCat(source, ": not valid JSON: ", e.what()));
-  }
+  return ParseLimited(text, nlohmann::json::input_format_t::json, source, "JSON");
 }
 
 DocFields::DocFields(std::string source, const json& root, std::string prefix)

@@ -19,8 +19,12 @@
 
 namespace rtdiff {
 
+// Arrays and objects nest at most this deep in a document ParseCbor / ParseJson accept (rtdiff's
+// own files nest 3 levels); deeper is refused before the recursive reader can exhaust a stack.
+inline constexpr int kMaxDocumentDepth = 64;
+
 // The document in `bytes` (CBOR, strict) or `text` (JSON); FAILED_PRECONDITION naming `source`
-// when it does not parse (a truncated file included).
+// when it does not parse (a truncated file included) or nests deeper than kMaxDocumentDepth.
 [[nodiscard]] absl::StatusOr<nlohmann::json> ParseCbor(const std::string& bytes,
                                                        const std::string& source);
 [[nodiscard]] absl::StatusOr<nlohmann::json> ParseJson(const std::string& text,

@@ -48,8 +48,40 @@ TEST(DocFieldsTest, TruncatedCborAndBadJsonAreRefusedNamingTheSource) {
   const std::vector<uint8_t> cbor = json::to_cbor(json{{"format", "x"}, {"v", {1, 2, 3}}});
   const std::string truncated(cbor.begin(), cbor.end() - 2);
   ExpectError(ParseCbor(truncated, "f.bin").status(), "CBOR");
-  ExpectError(ParseJson("{\"a\": ", "f.bin").status(), "not valid JSON");
+  ExpectError(ParseJson("{\"a\": ", "f.bin").status(), "not a valid (or a truncated) JSON");
   EXPECT_TRUE(ParseCbor(std::string(cbor.begin(), cbor.end()), "f.bin").ok());
+}
+
+TEST(DocFieldsTest, EveryKindOfValueRoundTripsThroughTheDepthLimitedReader) {
+  json doc = {{"format", "rtdiff-test"},
+              {"negative", -123456789012345},
+              {"unsigned", 18446744073709551615ull},
+              {"float", 0.1f},
+              {"double", 1.0 / 3.0},
+              {"null", nullptr},
+              {"flag", true},
+              {"bytes", json::binary({1, 2, 255})},
+              {"nested", {{"list", {1, "two", {{"three", 3}}}}, {"empty", json::object()}}}};
+  const std::vector<uint8_t> cbor = json::to_cbor(doc);
+  absl::StatusOr<json> back = ParseCbor(std::string(cbor.begin(), cbor.end()), "f.bin");
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(*back, json::from_cbor(cbor));
+  absl::StatusOr<json> text = ParseJson(doc.dump(), "f.bin");
+  ASSERT_TRUE(text.ok()) << text.status();
+  EXPECT_EQ((*text)["nested"], doc["nested"]);
+}
+
+// A 100 KB file of nested arrays would overflow the stack of a recursive reader (a worker's job
+// thread, which loads OOD detectors, has a small one): refused at kMaxDocumentDepth instead.
+TEST(DocFieldsTest, DeeplyNestedDocumentsAreRefusedNotRecursedInto) {
+  const std::string deep_cbor = std::string(100000, '\x81') + '\x00';  // [[[...[0]...]]]
+  ExpectError(ParseCbor(deep_cbor, "f.bin").status(), "CBOR nested deeper than 64 levels");
+  const std::string deep_json = std::string(100000, '[') + std::string(100000, ']');
+  ExpectError(ParseJson(deep_json, "f.bin").status(), "JSON nested deeper than 64 levels");
+  // The limit itself: 64 levels parse, 65 do not.
+  EXPECT_TRUE(ParseCbor(std::string(kMaxDocumentDepth, '\x81') + '\x00', "f.bin").ok());
+  ExpectError(ParseCbor(std::string(kMaxDocumentDepth + 1, '\x81') + '\x00', "f.bin").status(),
+              "nested deeper");
 }
 
 }  // namespace
