@@ -2,7 +2,8 @@
 //
 // With TLS (identities required), a worker is a peer whose verified certificate carries a SPIFFE
 // ID with a path starting `worker_path_prefix` (spiffe://rtdiff/worker/w1): only such peers may
-// call WorkerGateway, and their worker id is that SPIFFE ID whatever id they claim; a peer that
+// call WorkerGateway, and their worker id is prefixed with that SPIFFE ID ("<id>#<claimed id>",
+// so one certificate cannot replace another's registrations); a peer that
 // presents a worker identity may not call SynthesisService. A call without a certificate where
 // one is needed is UNAUTHENTICATED, one with the wrong identity PERMISSION_DENIED; both are
 // counted in rtdiff_auth_refused_total. Plaintext (loopback or --insecure): everyone may call

@@ -149,9 +149,13 @@ class WorkerStreamReactor final
       outbox_.push_back(registered_message_);
       hold_writes_ = true;
     }
-    // With TLS the worker is who its certificate says, whatever id it claims.
+    // With TLS the worker is who its certificate says: its id is the certificate's SPIFFE ID and
+    // the instance name it claims ("spiffe://rtdiff/worker/pool#pod-7"), so replicas may share a
+    // certificate and a certificate can replace only registrations of its own identity.
     v1::RegisterWorker registration = in_.register_();
-    if (!identity_.empty()) registration.set_worker_id(identity_);
+    if (!identity_.empty() && !registration.worker_id().empty()) {
+      registration.set_worker_id(absl::StrCat(identity_, "#", registration.worker_id()));
+    }
     absl::StatusOr<WorkerSession> session = registry_->Register(registration, shared_from_this());
     absl::MutexLock lock(&mu_);
     hold_writes_ = false;

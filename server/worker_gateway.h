@@ -17,7 +17,8 @@
 // when a file changed on disk since it was verified.
 //
 // Access: both calls are authorised by the AccessPolicy first (with TLS, only worker identities;
-// a worker's id is then its SPIFFE ID, replacing the one it claims in `register`).
+// a worker's id is then "<SPIFFE ID>#<the id it claims>", so only the same identity can replace a
+// registration).
 //
 // Thread-safety: gRPC calls the handlers concurrently; the registry, scheduler, repository and
 // access policy must outlive the service (and the server running it).

@@ -122,10 +122,6 @@ int main(int argc, char** argv) {
   if (absl::Status s = rtdiff::ValidateHostPort(coordinator, "--coordinator", 1); !s.ok()) {
     return Usage(std::string(s.message()));
   }
-  if (absl::Status s = rtdiff::ValidateTransport(transport, coordinator, "--coordinator");
-      !s.ok()) {
-    return Usage(std::string(s.message()));
-  }
   for (const auto& [flag, value] :
        {std::pair<const char*, const std::string&>{"--metrics-listen", metrics_listen},
         std::pair<const char*, const std::string&>{"--health-listen", health_listen}}) {
@@ -133,6 +129,10 @@ int main(int argc, char** argv) {
     if (absl::Status s = rtdiff::ValidateHostPort(value, flag); !s.ok()) {
       return Usage(std::string(s.message()));
     }
+  }
+  if (absl::Status s = rtdiff::ValidateTransport(transport, coordinator, "--coordinator");
+      !s.ok()) {
+    return Usage(std::string(s.message()));
   }
   if (cache_dir.empty()) return Usage("--cache-dir: must not be empty");
   if (worker_id.empty()) worker_id = DefaultWorkerId();

@@ -62,7 +62,14 @@ absl::StatusOr<json> ParseLimited(const std::string& bytes, nlohmann::json::inpu
                                   const std::string& source, const char* what) {
   json out;
   DepthLimitedSax sax(out);
-  const bool ok = json::sax_parse(bytes.begin(), bytes.end(), &sax, format, /*strict=*/true);
+  bool ok = false;
+  try {
+    ok = json::sax_parse(bytes.begin(), bytes.end(), &sax, format, /*strict=*/true);
+  } catch (const json::exception& e) {
+    // The DOM builder throws for sizes it cannot hold (e.g. a CBOR map claiming 2^64 entries).
+    return absl::FailedPreconditionError(
+        absl::StrCat(source, ": not a valid (or a truncated) ", what, " document: ", e.what()));
+  }
   if (sax.too_deep()) {
     return absl::FailedPreconditionError(
         absl::StrCat(source, ": ", what, " nested deeper than ", kMaxDocumentDepth, " levels"));

@@ -143,11 +143,15 @@ class TransportSecurityTest : public ::testing::Test {
     health_target_ = absl::StrCat("127.0.0.1:", m[1].str());
   }
 
-  // Starts a worker with `tls` flags; returns it without waiting for anything.
-  ChildProcess& StartWorker(const std::vector<std::string>& tls, const std::string& tag) {
-    std::vector<std::string> args{
-        "--coordinator",      target_,       "--threads",     "1", "--slots", "1", "--cache-dir",
-        Path("cache-" + tag), "--worker-id", "claimed-" + tag};
+  // Starts a worker with `tls` flags, claiming --worker-id claimed-<claim> (default: the tag);
+  // returns it without waiting for anything.
+  ChildProcess& StartWorker(const std::vector<std::string>& tls, const std::string& tag,
+                            const std::string& claim = "") {
+    std::vector<std::string> args{"--coordinator", target_,
+                                  "--threads",     "1",
+                                  "--slots",       "1",
+                                  "--cache-dir",   Path("cache-" + tag),
+                                  "--worker-id",   "claimed-" + (claim.empty() ? tag : claim)};
     args.insert(args.end(), tls.begin(), tls.end());
     workers_.push_back(
         std::make_unique<ChildProcess>(kWorkerBinary, args, Path(tag + "-worker.log")));
@@ -242,12 +246,19 @@ TEST_F(TransportSecurityTest, AWorkerWithItsCertificateServesATlsClientAndIsKnow
   ChildProcess& worker = StartWorker(TlsFlags("ca", "worker-w1"), "good");
   const std::string line = worker.ReadLineStartingWith("rtdiff-worker", seconds(30));
   ASSERT_NE(line.find("registered with"), std::string::npos) << line << worker.Stderr();
-  // The id it claimed ("claimed-good") is replaced by the certificate's.
+  // Its id is the certificate's SPIFFE ID with the id it claimed ("claimed-good").
   EXPECT_TRUE(testing::WaitFor([&] {
-    return Slurp(coordinator_log_).find("worker spiffe://rtdiff/worker/w1 registered") !=
+    return Slurp(coordinator_log_)
+               .find("worker spiffe://rtdiff/worker/w1#claimed-good registered") !=
            std::string::npos;
   })) << Slurp(coordinator_log_);
-  EXPECT_EQ(Slurp(coordinator_log_).find("claimed-good"), std::string::npos);
+  // Another certificate's worker claiming the same id gets a registration of its own instead of
+  // replacing the first.
+  ChildProcess& impostor = StartWorker(TlsFlags("ca", "worker-w2"), "impostor", "good");
+  ASSERT_NE(impostor.ReadLineStartingWith("rtdiff-worker", seconds(30)), "") << impostor.Stderr();
+  EXPECT_TRUE(testing::WaitFor([&] { return Sample(Metrics(), "rtdiff_workers_connected") == 2; }))
+      << Slurp(coordinator_log_);
+  EXPECT_EQ(Slurp(coordinator_log_).find("replaced"), std::string::npos);
 
   auto client = SynthesisClient::Create(target_, Transport("ca", "client-trainer"));
   ASSERT_TRUE(client.ok()) << client.status();

@@ -78,6 +78,12 @@ TEST(DocFieldsTest, DeeplyNestedDocumentsAreRefusedNotRecursedInto) {
   ExpectError(ParseCbor(deep_cbor, "f.bin").status(), "CBOR nested deeper than 64 levels");
   const std::string deep_json = std::string(100000, '[') + std::string(100000, ']');
   ExpectError(ParseJson(deep_json, "f.bin").status(), "JSON nested deeper than 64 levels");
+  // Containers claiming more entries than memory holds: refused, not thrown (found by
+  // tests/fuzz/fuzz_documents; the input is in its corpus).
+  ExpectError(ParseCbor(std::string("\xbb\xff\xff\xff\xff\xff\xff\xff\xff", 9), "f.bin").status(),
+              "CBOR");
+  ExpectError(ParseCbor(std::string("\x9b\xff\xff\xff\xff\xff\xff\xff\xff", 9), "f.bin").status(),
+              "CBOR");
   // The limit itself: 64 levels parse, 65 do not.
   EXPECT_TRUE(ParseCbor(std::string(kMaxDocumentDepth, '\x81') + '\x00', "f.bin").ok());
   ExpectError(ParseCbor(std::string(kMaxDocumentDepth + 1, '\x81') + '\x00', "f.bin").status(),
