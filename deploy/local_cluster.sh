@@ -2,8 +2,12 @@
 # Runs an rtdiff service on this machine: one rtdiff-coordinator and K rtdiff-workers as local
 # processes on 127.0.0.1, until Ctrl-C or SIGTERM, which stop all of them cleanly.
 #
-#   bash deploy/local_cluster.sh BUILD_DIR MODEL_REPO [K=2] [PORT=0]
+#   bash deploy/local_cluster.sh [--tls] BUILD_DIR MODEL_REPO [K=2] [PORT=0]
 #
+#   --tls       run it as on a network (docs/security.md): certificates from deploy/make_certs.sh
+#               in RUN_DIR/certs, TLS on the coordinator, each worker with its own SPIFFE
+#               certificate, and a client token (RUN_DIR/certs/trainer.token, any model, 16
+#               calls); the "try" line shows the client flags. Without it: plaintext on loopback.
 #   BUILD_DIR   a build tree with bin/rtdiff-coordinator and bin/rtdiff-worker (e.g. build)
 #   MODEL_REPO  the model repository, checkpoints in MODEL_REPO/<name>/<version>/
 #   K           number of workers (default 2)
@@ -24,9 +28,14 @@
 set -euo pipefail
 
 usage() {
-  echo "usage: bash $0 BUILD_DIR MODEL_REPO [K=2] [PORT=0]" >&2
+  echo "usage: bash $0 [--tls] BUILD_DIR MODEL_REPO [K=2] [PORT=0]" >&2
   exit 2
 }
+TLS=0
+if [ "${1:-}" = "--tls" ]; then
+  TLS=1
+  shift
+fi
 if [ $# -lt 2 ] || [ $# -gt 4 ]; then usage; fi
 BUILD_DIR=$1
 MODEL_REPO=$2
@@ -185,8 +194,28 @@ wait_for_line() {
 }
 
 log "run directory $RUN_DIR"
+coordinator_security=()
+client_security=()
+worker_security() { :; }
+if [ "$TLS" = 1 ]; then
+  CERTS="$RUN_DIR/certs"
+  worker_names=()
+  for w in $(seq 1 "$K"); do worker_names+=(--worker "local-$w"); done
+  bash "$(dirname "$0")/make_certs.sh" "$CERTS" "${worker_names[@]}" --client trainer > /dev/null
+  token=$(od -An -N16 -tx1 /dev/urandom | tr -d ' \n')
+  (umask 077 && printf 'trainer %s models=* quota=16\n' "$token" > "$CERTS/auth-tokens" &&
+    printf '%s\n' "$token" > "$CERTS/trainer.token")
+  coordinator_security=(--tls-cert "$CERTS/coordinator.pem" --tls-key "$CERTS/coordinator.key"
+    --tls-ca "$CERTS/ca.pem" --auth-tokens "$CERTS/auth-tokens")
+  client_security=(--tls-cert "$CERTS/client-trainer.pem" --tls-key "$CERTS/client-trainer.key"
+    --tls-ca "$CERTS/ca.pem" --auth-token-file "$CERTS/trainer.token")
+  worker_security() {
+    echo --tls-cert "$CERTS/worker-$1.pem" --tls-key "$CERTS/worker-$1.key" --tls-ca "$CERTS/ca.pem"
+  }
+  log "TLS: certificates and the client token in $CERTS"
+fi
 start coordinator "$COORDINATOR_BIN" --listen "127.0.0.1:$PORT" --model-repo "$MODEL_REPO" \
-  --metrics-listen 127.0.0.1:0
+  --metrics-listen 127.0.0.1:0 "${coordinator_security[@]}"
 wait_for_line 0 "rtdiff-coordinator listening on " || exit 1
 ADDRESS=${LINE##* }
 wait_for_line 0 "metrics on " || exit 1
@@ -196,8 +225,10 @@ log "coordinator (pid ${pids[0]}) listening on $ADDRESS, metrics at http://$METR
 for w in $(seq 1 "$K"); do
   mkdir -p "$RUN_DIR/worker-$w/cache"
   # Each worker its own cache directory: two workers sharing one would both download into it.
+  # shellcheck disable=SC2046 # worker_security prints paths without spaces
   start "worker-$w" "$WORKER_BIN" --coordinator "$ADDRESS" --worker-id "local-$w" \
-    --threads "$THREADS" --slots "$SLOTS" --cache-dir "$RUN_DIR/worker-$w/cache"
+    --threads "$THREADS" --slots "$SLOTS" --cache-dir "$RUN_DIR/worker-$w/cache" \
+    $(worker_security "local-$w")
 done
 for w in $(seq 1 "$K"); do
   wait_for_line "$w" "rtdiff-worker local-$w registered with " || exit 1
@@ -207,7 +238,7 @@ done
 echo "$ADDRESS" > "$RUN_DIR/address"
 echo "rtdiff cluster ready: coordinator at $ADDRESS (metrics http://$METRICS/metrics)," \
   "$K workers x $SLOTS slots x $THREADS threads, logs in $RUN_DIR"
-echo "  try: $BUILD_DIR/bin/rtdiff synthesize --server $ADDRESS --model NAME" \
+echo "  try: $BUILD_DIR/bin/rtdiff synthesize --server $ADDRESS ${client_security[*]} --model NAME" \
   "--num-transitions 1000 --out /tmp/synthetic.hdf5"
 echo "  Ctrl-C or SIGTERM (kill $$) stops the cluster"
 

@@ -54,6 +54,16 @@ spec:
             - --listen=0.0.0.0:50051
             - --model-repo=/models
             - --metrics-listen=0.0.0.0:8080
+            # TLS, worker identities and client tokens (docs/security.md). The Secrets are mounted
+            # as whole volumes, not with subPath, so a rotated Secret reaches the files and the
+            # coordinator picks it up (certificates every 30 s, tokens within a second).
+            - --tls-cert=/etc/rtdiff/tls/tls.crt
+            - --tls-key=/etc/rtdiff/tls/tls.key
+            - --tls-ca=/etc/rtdiff/tls/ca.crt
+            - --auth-tokens=/etc/rtdiff/tokens/auth-tokens
+            # Plaintext, health only: what the kubelet's gRPC probe can reach without a client
+            # certificate (the TLS port would refuse the probe's plaintext handshake).
+            - --health-listen=0.0.0.0:50053
           env:
             # The coordinator does no linear algebra, but LibTorch loads OpenBLAS, which starts a
             # thread pool the size of the node's core count at load time. One is enough.
@@ -62,6 +72,8 @@ spec:
           ports:
             - name: grpc
               containerPort: 50051
+            - name: health
+              containerPort: 50053
             - name: metrics
               containerPort: 8080
           # Serving from the repository's first scan: checkpoints are hashed (SHA-256) before the
@@ -90,7 +102,7 @@ spec:
           # number (named ports are not allowed for grpc).
           readinessProbe:
             grpc:
-              port: 50051
+              port: 50053   # the health-only port (--health-listen)
               service: rtdiff.v1.SynthesisService
             periodSeconds: 5
             timeoutSeconds: 3
@@ -113,9 +125,26 @@ spec:
             - name: models
               mountPath: /models
               readOnly: true
+            - name: tls
+              mountPath: /etc/rtdiff/tls
+              readOnly: true
+            - name: tokens
+              mountPath: /etc/rtdiff/tokens
+              readOnly: true
             - name: tmp
               mountPath: /tmp
       volumes:
+        # kubectl create secret generic rtdiff-coordinator-tls --from-file=tls.crt=certs/coordinator.pem
+        #   --from-file=tls.key=certs/coordinator.key --from-file=ca.crt=certs/ca.pem
+        - name: tls
+          secret:
+            secretName: rtdiff-coordinator-tls
+            defaultMode: 0440
+        # kubectl create secret generic rtdiff-auth-tokens --from-file=auth-tokens=tokens.txt
+        - name: tokens
+          secret:
+            secretName: rtdiff-auth-tokens
+            defaultMode: 0440
         - name: models
           persistentVolumeClaim:
             claimName: rtdiff-model-repo
@@ -148,7 +177,7 @@ spec:
     - name: grpc
       port: 50051
       targetPort: grpc
-      appProtocol: grpc   # a hint for meshes / ingress: HTTP/2 cleartext gRPC
+      appProtocol: grpc   # a hint for meshes / ingress: gRPC over TLS (mTLS for workers)
     - name: metrics
       port: 8080
       targetPort: metrics

@@ -5,6 +5,9 @@ resources:
   - model-repo-pvc.yaml
   - coordinator.yaml
   - worker.yaml
+  - network-policy.yaml
+  # The Secrets rtdiff-coordinator-tls, rtdiff-worker-tls and rtdiff-auth-tokens are created
+  # with kubectl (deploy/README.md, "TLS and tokens"), not kept here.
   # model-loader.yaml is applied on its own, when models are to be copied in.
 images:
   # Point this at wherever the image built from deploy/Dockerfile was pushed.

@@ -57,6 +57,11 @@ spec:
           args:
             - rtdiff-worker
             - --coordinator=rtdiff-coordinator:50051
+            # mTLS to the coordinator: every replica shows the pool's worker certificate
+            # (spiffe://rtdiff/worker/pool) and registers as spiffe://rtdiff/worker/pool#$(POD_NAME).
+            - --tls-cert=/etc/rtdiff/tls/tls.crt
+            - --tls-key=/etc/rtdiff/tls/tls.key
+            - --tls-ca=/etc/rtdiff/tls/ca.crt
             # threads x slots = the CPU limit below (2 x 1 = 2). Keep them in step when changing
             # either. --threads 0 would mean every core the container can see (the node's, not
             # the cgroup CPU quota), i.e. heavy throttling. All workers should use the same
@@ -126,9 +131,18 @@ spec:
           volumeMounts:
             - name: cache
               mountPath: /var/cache/rtdiff
+            - name: tls
+              mountPath: /etc/rtdiff/tls   # the whole Secret, not subPath: rotation reaches it
+              readOnly: true
             - name: tmp
               mountPath: /tmp
       volumes:
+        # kubectl create secret generic rtdiff-worker-tls --from-file=tls.crt=certs/worker-pool.pem
+        #   --from-file=tls.key=certs/worker-pool.key --from-file=ca.crt=certs/ca.pem
+        - name: tls
+          secret:
+            secretName: rtdiff-worker-tls
+            defaultMode: 0440
         # Checkpoint cache, one per pod (a fresh pod fetches what it needs from the coordinator).
         # Files count against the node's ephemeral storage; past sizeLimit the pod is evicted, so
         # leave room for every model version the workers may be asked to run.
