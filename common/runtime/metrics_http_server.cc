@@ -7,6 +7,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cstring>
@@ -21,17 +22,11 @@
 namespace rtdiff {
 namespace {
 
-constexpr int kRequestTimeoutMs = 2000;
+constexpr int kRequestTimeoutMs = 2000;   // to send the request (headers)
+constexpr int kResponseTimeoutMs = 5000;  // to take the response
+constexpr int kAcceptPauseMs = 100;       // after accept fails for lack of descriptors or memory
+constexpr size_t kMaxConnections = 64;    // at once; more wait in the listen backlog
 constexpr size_t kMaxRequestBytes = 8192;
-
-void WriteAll(int fd, const std::string& bytes) {
-  size_t done = 0;
-  while (done < bytes.size()) {
-    const ssize_t n = ::send(fd, bytes.data() + done, bytes.size() - done, MSG_NOSIGNAL);
-    if (n <= 0) return;
-    done += static_cast<size_t>(n);
-  }
-}
 
 std::string Response(const char* status, const char* content_type, const std::string& body) {
   return absl::StrCat("HTTP/1.1 ", status, "\r\nContent-Type: ", content_type,
@@ -64,11 +59,12 @@ absl::StatusOr<std::unique_ptr<MetricsHttpServer>> MetricsHttpServer::Start(
   int fd = -1;
   std::string error = "no address";
   for (addrinfo* a = found; a != nullptr && fd < 0; a = a->ai_next) {
-    fd = ::socket(a->ai_family, a->ai_socktype | SOCK_CLOEXEC, a->ai_protocol);
+    // Non-blocking: Serve() accepts until EAGAIN.
+    fd = ::socket(a->ai_family, a->ai_socktype | SOCK_CLOEXEC | SOCK_NONBLOCK, a->ai_protocol);
     if (fd < 0) continue;
     const int one = 1;
     ::setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof(one));
-    if (::bind(fd, a->ai_addr, a->ai_addrlen) != 0 || ::listen(fd, 16) != 0) {
+    if (::bind(fd, a->ai_addr, a->ai_addrlen) != 0 || ::listen(fd, 128) != 0) {
       error = std::strerror(errno);
       ::close(fd);
       fd = -1;
@@ -109,53 +105,108 @@ MetricsHttpServer::~MetricsHttpServer() {
 }
 
 void MetricsHttpServer::Serve() {
+  using Clock = std::chrono::steady_clock;
+  struct Connection {
+    int fd = -1;
+    std::string in, out;
+    size_t written = 0;
+    bool responding = false;
+    Clock::time_point deadline;
+  };
+  std::vector<Connection> conns;
+  Clock::time_point accept_paused_until;  // after EMFILE and the like: wait, do not spin
+  auto close_all = [&conns] {
+    for (Connection& c : conns) ::close(c.fd);
+  };
   while (true) {
-    pollfd fds[2] = {{listen_fd_, POLLIN, 0}, {stop_pipe_[0], POLLIN, 0}};
-    if (::poll(fds, 2, -1) < 0) {
+    const Clock::time_point now = Clock::now();
+    const bool accepting = conns.size() < kMaxConnections && now >= accept_paused_until;
+    std::vector<pollfd> fds = {{stop_pipe_[0], POLLIN, 0},
+                               {accepting ? listen_fd_ : -1, POLLIN, 0}};
+    Clock::time_point wake = Clock::time_point::max();
+    if (!accepting && conns.size() < kMaxConnections) wake = accept_paused_until;
+    for (const Connection& c : conns) {
+      fds.push_back({c.fd, static_cast<short>(c.responding ? POLLOUT : POLLIN), 0});
+      wake = std::min(wake, c.deadline);
+    }
+    const int timeout_ms =
+        wake == Clock::time_point::max()
+            ? -1
+            : static_cast<int>(std::max<int64_t>(
+                  0,
+                  std::chrono::duration_cast<std::chrono::milliseconds>(wake - now).count() + 1));
+    if (::poll(fds.data(), fds.size(), timeout_ms) < 0) {
       if (errno == EINTR) continue;
+      close_all();
       return;
     }
-    if (fds[1].revents != 0) return;
-    if ((fds[0].revents & POLLIN) == 0) continue;
-    const int client = ::accept4(listen_fd_, nullptr, nullptr, SOCK_CLOEXEC);
-    if (client < 0) continue;
-    Answer(client);
-    ::close(client);
+    if (fds[0].revents != 0) {
+      close_all();
+      return;
+    }
+    if (accepting && (fds[1].revents & POLLIN) != 0) {
+      while (conns.size() < kMaxConnections) {
+        const int client = ::accept4(listen_fd_, nullptr, nullptr, SOCK_CLOEXEC | SOCK_NONBLOCK);
+        if (client >= 0) {
+          conns.push_back({client, "", "", 0, false,
+                           Clock::now() + std::chrono::milliseconds(kRequestTimeoutMs)});
+          continue;
+        }
+        if (errno == EMFILE || errno == ENFILE || errno == ENOBUFS || errno == ENOMEM) {
+          accept_paused_until = Clock::now() + std::chrono::milliseconds(kAcceptPauseMs);
+        }
+        break;  // EAGAIN: nothing more to accept; ECONNABORTED etc.: try on the next poll
+      }
+    }
+    // Serve the connections polled above (those accepted just now come next round).
+    for (size_t k = 2; k < fds.size(); ++k) {
+      Connection& c = conns[k - 2];
+      const short events = fds[k].revents;
+      bool done = false;
+      if (!c.responding && (events & (POLLIN | POLLHUP | POLLERR)) != 0) {
+        char buffer[4096];
+        const ssize_t n = ::recv(c.fd, buffer, sizeof(buffer), 0);
+        if (n > 0) c.in.append(buffer, static_cast<size_t>(n));
+        if (n == 0 || (n < 0 && errno != EAGAIN && errno != EINTR)) done = true;
+        if (!done &&
+            (c.in.find("\r\n\r\n") != std::string::npos || c.in.size() >= kMaxRequestBytes)) {
+          c.out = Answer(c.in);
+          c.responding = true;
+          c.deadline = Clock::now() + std::chrono::milliseconds(kResponseTimeoutMs);
+        }
+      } else if (c.responding && (events & (POLLOUT | POLLHUP | POLLERR)) != 0) {
+        const ssize_t n =
+            ::send(c.fd, c.out.data() + c.written, c.out.size() - c.written, MSG_NOSIGNAL);
+        if (n > 0) c.written += static_cast<size_t>(n);
+        if (c.written == c.out.size() || (n < 0 && errno != EAGAIN && errno != EINTR)) done = true;
+      }
+      if (done || Clock::now() >= c.deadline) {
+        ::close(c.fd);
+        c.fd = -1;
+      }
+    }
+    conns.erase(
+        std::remove_if(conns.begin(), conns.end(), [](const Connection& c) { return c.fd < 0; }),
+        conns.end());
   }
 }
 
-void MetricsHttpServer::Answer(int fd) {
-  std::string request;
-  const auto deadline =
-      std::chrono::steady_clock::now() + std::chrono::milliseconds(kRequestTimeoutMs);
-  while (request.find("\r\n\r\n") == std::string::npos && request.size() < kMaxRequestBytes) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
-                          deadline - std::chrono::steady_clock::now())
-                          .count();
-    pollfd p{fd, POLLIN, 0};
-    if (left <= 0 || ::poll(&p, 1, static_cast<int>(left)) <= 0) return;
-    char buffer[1024];
-    const ssize_t n = ::recv(fd, buffer, sizeof(buffer), 0);
-    if (n <= 0) break;
-    request.append(buffer, static_cast<size_t>(n));
-  }
+std::string MetricsHttpServer::Answer(const std::string& request) const {
   const std::string line = request.substr(0, request.find("\r\n"));
   const std::vector<std::string> parts = absl::StrSplit(line, ' ');
   if (parts.size() != 3 || !absl::StartsWith(parts[2], "HTTP/")) {
-    WriteAll(fd, Response("400 Bad Request", "text/plain", "expected METHOD PATH HTTP/1.x\n"));
-    return;
+    return Response("400 Bad Request", "text/plain", "expected METHOD PATH HTTP/1.x\n");
   }
   const std::string path = parts[1].substr(0, parts[1].find('?'));
   if (path != "/metrics") {
-    WriteAll(fd, Response("404 Not Found", "text/plain", "only /metrics is served here\n"));
-  } else if (parts[0] != "GET" && parts[0] != "HEAD") {
-    WriteAll(fd, Response("405 Method Not Allowed", "text/plain", "GET or HEAD only\n"));
-  } else {
-    std::string response =
-        Response("200 OK", "text/plain; version=0.0.4; charset=utf-8", render_());
-    if (parts[0] == "HEAD") response.resize(response.find("\r\n\r\n") + 4);
-    WriteAll(fd, response);
+    return Response("404 Not Found", "text/plain", "only /metrics is served here\n");
   }
+  if (parts[0] != "GET" && parts[0] != "HEAD") {
+    return Response("405 Method Not Allowed", "text/plain", "GET or HEAD only\n");
+  }
+  std::string response = Response("200 OK", "text/plain; version=0.0.4; charset=utf-8", render_());
+  if (parts[0] == "HEAD") response.resize(response.find("\r\n\r\n") + 4);
+  return response;
 }
 
 }  // namespace rtdiff

@@ -8,7 +8,10 @@
 // ~10 KiB) exceeds that, so pthread_create fails with EINVAL and the Exposer throws ("null
 // context when constructing CivetServer"). This server uses default-sized threads.
 //
-// Scrapes are served one at a time; a client gets 2 s to send its request line.
+// One thread serves up to 64 connections at once with non-blocking I/O: a client gets 2 s to send
+// its request and 5 s to take the response, so idle or slow connections cannot delay a scrape;
+// beyond 64 the rest wait in the listen backlog, and when accept fails for lack of descriptors
+// (EMFILE) it pauses 100 ms instead of spinning.
 //
 // Thread-safety: `render` is called on the server thread; the object may be destroyed from any
 // thread (the destructor stops and joins the server).
@@ -39,7 +42,8 @@ class MetricsHttpServer {
  private:
   MetricsHttpServer(int listen_fd, int port, std::function<std::string()> render);
   void Serve();
-  void Answer(int fd);
+  // The whole HTTP response to `request` (the bytes up to the blank line).
+  std::string Answer(const std::string& request) const;
 
   const int listen_fd_;
   const int port_;

@@ -7,7 +7,11 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <chrono>
+#include <functional>
 #include <string>
+#include <thread>
+#include <vector>
 
 namespace rtdiff {
 namespace {
@@ -54,6 +58,63 @@ TEST(MetricsHttpServerTest, AnswersMetricsAndRefusesEverythingElseWithItsStatus)
             std::string::npos);
   EXPECT_NE(Exchange(port, "hello\r\n\r\n").find("400 Bad Request"), std::string::npos);
   EXPECT_EQ(renders.load(), 3) << "refused requests do not render";
+}
+
+// A connected socket to 127.0.0.1:port that sends nothing (yet).
+int Connect(int port) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_port = htons(static_cast<uint16_t>(port));
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  EXPECT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)), 0);
+  return fd;
+}
+
+double SecondsOf(const std::function<void()>& f) {
+  const auto start = std::chrono::steady_clock::now();
+  f();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+// Twenty connections that never send a request, and one that sends its request but never reads
+// a 4 MB response, do not hold up a scrape: it is answered while they are still open (with one
+// connection at a time it waited 2 s per idle connection, past Prometheus' 10 s timeout).
+TEST(MetricsHttpServerTest, IdleAndSlowConnectionsDoNotDelayAScrape) {
+  const std::string big(4 << 20, 'x');
+  std::atomic<bool> big_body{false};
+  auto server = MetricsHttpServer::Start(
+      "127.0.0.1:0", [&] { return big_body.load() ? big : std::string("rtdiff_up 1\n"); });
+  ASSERT_TRUE(server.ok()) << server.status();
+  const int port = (*server)->port();
+  std::vector<int> idle;
+  for (int i = 0; i < 20; ++i) idle.push_back(Connect(port));
+  big_body = true;
+  const int slow = Connect(port);
+  const std::string get = "GET /metrics HTTP/1.1\r\n\r\n";
+  ASSERT_EQ(::write(slow, get.data(), get.size()), static_cast<ssize_t>(get.size()));
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));  // its response is being written
+  big_body = false;
+  std::string response;
+  const double seconds =
+      SecondsOf([&] { response = Exchange(port, "GET /metrics HTTP/1.1\r\n\r\n"); });
+  EXPECT_NE(response.find("rtdiff_up 1"), std::string::npos) << response.substr(0, 200);
+  // A generous bound for a loaded machine; the old server needed >= 40 s here.
+  EXPECT_LT(seconds, 1.5);
+  for (int fd : idle) ::close(fd);
+  ::close(slow);
+}
+
+// Idle connections are dropped after the request timeout (2 s), so they cannot pile up.
+TEST(MetricsHttpServerTest, AConnectionThatSendsNothingIsClosedAfterTheRequestTimeout) {
+  auto server = MetricsHttpServer::Start("127.0.0.1:0", [] { return std::string("x 1\n"); });
+  ASSERT_TRUE(server.ok()) << server.status();
+  const int fd = Connect((*server)->port());
+  char byte;
+  const double seconds = SecondsOf([&] { EXPECT_EQ(::read(fd, &byte, 1), 0); });  // EOF
+  EXPECT_GT(seconds, 1.5);
+  EXPECT_LT(seconds, 6);
+  ::close(fd);
 }
 
 TEST(MetricsHttpServerTest, AnAddressItCannotUseIsNamed) {
