@@ -133,6 +133,7 @@ struct Coordinator::Impl {
                                              absl::Milliseconds(10), absl::Milliseconds(250));
     while (!stop.WaitForNotificationWithTimeout(period)) {
       registry->DropSilentWorkers();
+      gateway->DropUnregistered(absl::Now(), options.register_timeout);
       scheduler->Tick();
     }
   }
@@ -228,6 +229,11 @@ absl::StatusOr<std::unique_ptr<Coordinator>> Coordinator::Start(const Coordinato
   // Workers may keep their long-lived stream alive with pings every >= 5 s.
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 5000);
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  // Find vanished clients (a dead trainer would otherwise hold its admission slot until TCP gives
+  // up) with pings every 60 s, 20 s to answer; close connections idle for 10 minutes.
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, 60000);
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 20000);
+  builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_IDLE_MS, 600000);
   d->server = builder.BuildAndStart();
   if (d->server == nullptr || d->port == 0) {
     return absl::UnavailableError(

@@ -44,6 +44,7 @@ struct CoordinatorOptions {
   int64_t window = 4;           // jobs per request in flight or buffered
   int max_attempts = 3;         // attempts per job before ABORTED
   int64_t heartbeat_ms = 1000;  // worker heartbeat interval; 3 missed: dropped
+  absl::Duration register_timeout = absl::Seconds(10);   // a Connect stream must register by then
   absl::Duration no_worker_timeout = absl::Seconds(10);  // unfinished requests then UNAVAILABLE
 };
 

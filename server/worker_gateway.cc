@@ -26,11 +26,12 @@ class WorkerStreamReactor final
  public:
   WorkerStreamReactor(grpc::CallbackServerContext* context, WorkerRegistry* registry,
                       JobScheduler* scheduler, const std::string& coordinator_version,
-                      std::string identity)
+                      std::string identity, std::shared_ptr<std::atomic<bool>> registered_flag)
       : context_(context),
         registry_(registry),
         scheduler_(scheduler),
-        identity_(std::move(identity)) {
+        identity_(std::move(identity)),
+        registered_(std::move(registered_flag)) {
     v1::Registered* registered = registered_message_.mutable_registered();
     registered->set_coordinator_version(coordinator_version);
     registered->set_heartbeat_interval_ms(
@@ -167,6 +168,7 @@ class WorkerStreamReactor final
       return false;
     }
     session_ = *session;
+    registered_->store(true);
     MaybeWriteLocked();
     return true;
   }
@@ -194,7 +196,8 @@ class WorkerStreamReactor final
   grpc::CallbackServerContext* const context_;
   WorkerRegistry* const registry_;
   JobScheduler* const scheduler_;
-  const std::string identity_;  // the SPIFFE ID with TLS, else ""
+  const std::string identity_;                           // the SPIFFE ID with TLS, else ""
+  const std::shared_ptr<std::atomic<bool>> registered_;  // set once registered (for the gateway)
   v1::CoordinatorMessage registered_message_;
   std::shared_ptr<WorkerStreamReactor> self_;
   v1::WorkerMessage in_;  // reads are sequential: only the reading reaction touches it
@@ -319,8 +322,13 @@ class CheckpointReactor final : public grpc::ServerWriteReactor<v1::CheckpointCh
 grpc::ServerBidiReactor<v1::WorkerMessage, v1::CoordinatorMessage>* WorkerGateway::Connect(
     grpc::CallbackServerContext* context) {
   absl::StatusOr<std::string> identity = access_->AuthorizeWorker(*context);
-  auto reactor = std::make_shared<WorkerStreamReactor>(context, registry_, scheduler_,
-                                                       coordinator_version_, identity.value_or(""));
+  auto registered = std::make_shared<std::atomic<bool>>(false);
+  auto reactor = std::make_shared<WorkerStreamReactor>(
+      context, registry_, scheduler_, coordinator_version_, identity.value_or(""), registered);
+  if (identity.ok()) {
+    absl::MutexLock lock(&pending_mu_);
+    pending_.push_back({absl::Now(), reactor, std::move(registered)});
+  }
   WorkerStreamReactor* raw = reactor.get();
   raw->Begin(std::move(reactor), identity.status());
   return raw;
@@ -328,7 +336,36 @@ grpc::ServerBidiReactor<v1::WorkerMessage, v1::CoordinatorMessage>* WorkerGatewa
 
 grpc::ServerWriteReactor<v1::CheckpointChunk>* WorkerGateway::FetchCheckpoint(
     grpc::CallbackServerContext* context, const v1::FetchCheckpointRequest* request) {
-  return new CheckpointReactor(repository_, *request, access_->AuthorizeWorker(*context).status());
+  absl::StatusOr<std::string> identity = access_->AuthorizeWorker(*context);
+  absl::Status access = identity.status();
+  if (identity.ok() && !identity->empty() && !registry_->HasIdentity(*identity)) {
+    access = absl::PermissionDeniedError(
+        absl::StrCat(*identity, " has no registered worker; register before fetching checkpoints"));
+  }
+  return new CheckpointReactor(repository_, *request, access);
+}
+
+int64_t WorkerGateway::DropUnregistered(absl::Time now, absl::Duration timeout) {
+  std::vector<std::shared_ptr<WorkerChannel>> expired;
+  {
+    absl::MutexLock lock(&pending_mu_);
+    std::vector<PendingStream> kept;
+    for (PendingStream& p : pending_) {
+      std::shared_ptr<WorkerChannel> channel = p.channel.lock();
+      if (channel == nullptr || p.registered->load()) continue;  // gone, or registered
+      if (now - p.opened >= timeout) {
+        expired.push_back(std::move(channel));
+      } else {
+        kept.push_back(std::move(p));
+      }
+    }
+    pending_ = std::move(kept);
+  }
+  for (const std::shared_ptr<WorkerChannel>& channel : expired) {
+    channel->Close(absl::DeadlineExceededError(absl::StrCat(
+        "no register message within ", absl::FormatDuration(timeout), " of connecting")));
+  }
+  return static_cast<int64_t>(expired.size());
 }
 
 }  // namespace rtdiff::server

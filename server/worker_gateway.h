@@ -10,13 +10,16 @@
 //   - Heartbeats, results and failures are read continuously. A second `register` is
 //     FAILED_PRECONDITION. The stream ending or breaking, for any reason, means the worker is lost:
 //     its unfinished jobs are re-run elsewhere.
+// A Connect stream that sends no `register` within the coordinator's registration timeout is
+// ended with DEADLINE_EXCEEDED (DropUnregistered).
 // FetchCheckpoint: every file of the checkpoint with the requested digest — manifest.json first
 // (served from the verified bytes; file_sha256 ""), then the manifest's files in name order — in
 // chunks of at most kCheckpointChunkBytes, each with file_name, file_size, file_sha256 and offset;
 // an empty file is one chunk with no data. NOT_FOUND for an unknown digest; FAILED_PRECONDITION
 // when a file changed on disk since it was verified.
 //
-// Access: both calls are authorised by the AccessPolicy first (with TLS, only worker identities;
+// Access: both calls are authorised by the AccessPolicy first (with TLS, only worker identities,
+// and FetchCheckpoint only for an identity with a registered worker;
 // a worker's id is then "<SPIFFE ID>#<the id it claims>", so only the same identity can replace a
 // registration).
 //
@@ -27,9 +30,14 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include <atomic>
 #include <cstdint>
+#include <memory>
 #include <string>
+#include <vector>
 
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
 #include "rtdiff/v1/worker.grpc.pb.h"
 #include "server/access_policy.h"
 #include "server/job_scheduler.h"
@@ -55,11 +63,24 @@ class WorkerGateway final : public v1::WorkerGateway::CallbackService {
   grpc::ServerWriteReactor<v1::CheckpointChunk>* FetchCheckpoint(
       grpc::CallbackServerContext* context, const v1::FetchCheckpointRequest* request) override;
 
+  // Ends, with DEADLINE_EXCEEDED, every Connect stream that has not registered within `timeout`
+  // of opening (so a connection that never registers cannot hold a stream forever). Called
+  // periodically by the coordinator's housekeeping; returns how many it ended.
+  int64_t DropUnregistered(absl::Time now, absl::Duration timeout);
+
  private:
   WorkerRegistry* const registry_;
   JobScheduler* const scheduler_;
   ModelRepository* const repository_;
   const AccessPolicy* const access_;
+
+  struct PendingStream {
+    absl::Time opened;
+    std::weak_ptr<WorkerChannel> channel;
+    std::shared_ptr<std::atomic<bool>> registered;
+  };
+  absl::Mutex pending_mu_;
+  std::vector<PendingStream> pending_ ABSL_GUARDED_BY(pending_mu_);
   const std::string coordinator_version_;
 };
 

@@ -2,6 +2,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 
 namespace rtdiff::server {
@@ -145,6 +146,15 @@ std::vector<WorkerInfo> WorkerRegistry::List() const {
 int64_t WorkerRegistry::size() const {
   absl::MutexLock lock(&mu_);
   return static_cast<int64_t>(workers_.size());
+}
+
+bool WorkerRegistry::HasIdentity(const std::string& identity) const {
+  absl::MutexLock lock(&mu_);
+  for (const auto& [session, entry] : workers_) {
+    const std::string& id = entry.info.worker_id;
+    if (id == identity || absl::StartsWith(id, identity + "#")) return true;
+  }
+  return false;
 }
 
 }  // namespace rtdiff::server

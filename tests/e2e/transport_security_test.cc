@@ -322,6 +322,27 @@ TEST_F(TransportSecurityTest, WorkersWithoutAWorkerCertificateFromTheCaAreRefuse
   }
   EXPECT_TRUE(RefusalsReach("unauthenticated", "worker_gateway", 2)) << Metrics();
 
+  // A valid worker certificate whose identity has no registered worker cannot fetch checkpoints.
+  {
+    grpc::SslCredentialsOptions ssl;
+    ssl.pem_root_certs = Slurp(Path("ca/ca.pem"));
+    ssl.pem_cert_chain = Slurp(Path("ca/worker-w2.pem"));
+    ssl.pem_private_key = Slurp(Path("ca/worker-w2.key"));
+    auto w2 = v1::WorkerGateway::NewStub(grpc::CreateChannel(target_, grpc::SslCredentials(ssl)));
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + seconds(10));
+    v1::FetchCheckpointRequest request;
+    request.set_digest("0000");
+    auto reader = w2->FetchCheckpoint(&context, request);
+    v1::CheckpointChunk chunk;
+    EXPECT_FALSE(reader->Read(&chunk));
+    const grpc::Status status = reader->Finish();
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::PERMISSION_DENIED) << status.error_message();
+    EXPECT_NE(status.error_message().find("spiffe://rtdiff/worker/w2 has no registered worker"),
+              std::string::npos)
+        << status.error_message();
+  }
+
   // None of the three ever registered; the coordinator has no worker.
   for (ChildProcess* w : {&client_cert, &stranger, &plain}) {
     EXPECT_EQ(w->ReadLineStartingWith("rtdiff-worker", milliseconds(500)), "") << w->Stderr();

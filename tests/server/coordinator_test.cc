@@ -172,10 +172,12 @@ class CoordinatorTest : public ::testing::Test {
     testing::WriteTestCheckpoint(model_dir_);
   }
 
-  void StartCoordinator(int64_t heartbeat_ms = 5000) {
+  void StartCoordinator(int64_t heartbeat_ms = 5000,
+                        absl::Duration register_timeout = absl::Seconds(10)) {
     CoordinatorOptions options;
     options.listen = "127.0.0.1:0";
     options.model_repo = repo_;
+    options.register_timeout = register_timeout;
     // This process loads LibTorch (the fake workers run a real Synthesizer), so prometheus-cpp's
     // Exposer cannot start here; the metrics are read directly and served over HTTP in the e2e
     // test, by the real rtdiff-coordinator process.
@@ -404,6 +406,27 @@ TEST_F(CoordinatorTest, ConnectRefusesAnotherProtocolVersionAndAnythingBeforeReg
               std::string::npos)
         << refused.error_message();
   }
+}
+
+TEST_F(CoordinatorTest, AConnectStreamThatNeverRegistersIsEndedAfterTheRegistrationTimeout) {
+  StartCoordinator(/*heartbeat_ms=*/5000, /*register_timeout=*/absl::Milliseconds(500));
+  auto gateway = v1::WorkerGateway::NewStub(channel_);
+  grpc::ClientContext context;
+  context.set_deadline(In(seconds(10)));
+  const auto start = std::chrono::steady_clock::now();
+  auto stream = gateway->Connect(&context);  // and then silence
+  v1::CoordinatorMessage message;
+  EXPECT_FALSE(stream->Read(&message));
+  const grpc::Status status = stream->Finish();
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << status.error_message();
+  EXPECT_NE(status.error_message().find("no register message within 500ms"), std::string::npos)
+      << status.error_message();
+  EXPECT_LT(std::chrono::steady_clock::now() - start, seconds(5));
+  // A worker that registers in time stays.
+  FakeWorker& worker = AddWorker(FakeWorker::Behavior::kServe);
+  EXPECT_TRUE(WaitFor([&] { return coordinator_->serving(); }));
+  std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+  EXPECT_FALSE(worker.ended());
 }
 
 TEST_F(CoordinatorTest, SynthesizeRefusesBadRequestsWithTheirStatus) {
