@@ -77,8 +77,11 @@ endfunction()
 
 # LABELS: `fast` (seconds, no child processes of our binaries) or `slow` (learning tests, CLI and
 # service tests with real processes); `ctest -L fast` runs the quick ones.
+# ONE_PROCESS: one ctest entry for the whole binary instead of one per test case, for suites whose
+# SetUpTestSuite is expensive (a trained model, generated data): ctest runs every test case in a
+# process of its own, so a per-case entry would redo that setup for every case.
 function(rtdiff_cc_test)
-  cmake_parse_arguments(ARG "" "NAME;TIMEOUT" "SRCS;DEPS;LABELS" ${ARGN})
+  cmake_parse_arguments(ARG "ONE_PROCESS" "NAME;TIMEOUT" "SRCS;DEPS;LABELS" ${ARGN})
   if(NOT ARG_LABELS)
     message(FATAL_ERROR "rtdiff_cc_test(${ARG_NAME}): LABELS fast or slow is required")
   endif()
@@ -91,6 +94,11 @@ function(rtdiff_cc_test)
     RTDIFF_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   if(NOT ARG_TIMEOUT)
     set(ARG_TIMEOUT 300)
+  endif()
+  if(ARG_ONE_PROCESS)
+    add_test(NAME ${ARG_NAME} COMMAND ${ARG_NAME})
+    set_tests_properties(${ARG_NAME} PROPERTIES TIMEOUT ${ARG_TIMEOUT} LABELS "${ARG_LABELS}")
+    return()
   endif()
   gtest_discover_tests(${ARG_NAME}
     DISCOVERY_TIMEOUT 60

@@ -58,6 +58,13 @@ class DepthLimitedSax final : public nlohmann::json_sax<json> {
   std::string error_;
 };
 
+// "<source>: not valid JSON: ..." / "<source>: not a valid (or a truncated) CBOR document: ...".
+std::string Unparsable(const std::string& source, const char* what, const std::string& detail) {
+  return std::string(what) == "JSON"
+             ? absl::StrCat(source, ": not valid JSON: ", detail)
+             : absl::StrCat(source, ": not a valid (or a truncated) ", what, " document: ", detail);
+}
+
 absl::StatusOr<json> ParseLimited(const std::string& bytes, nlohmann::json::input_format_t format,
                                   const std::string& source, const char* what) {
   json out;
@@ -67,16 +74,14 @@ absl::StatusOr<json> ParseLimited(const std::string& bytes, nlohmann::json::inpu
     ok = json::sax_parse(bytes.begin(), bytes.end(), &sax, format, /*strict=*/true);
   } catch (const json::exception& e) {
     // The DOM builder throws for sizes it cannot hold (e.g. a CBOR map claiming 2^64 entries).
-    return absl::FailedPreconditionError(
-        absl::StrCat(source, ": not a valid (or a truncated) ", what, " document: ", e.what()));
+    return absl::FailedPreconditionError(Unparsable(source, what, e.what()));
   }
   if (sax.too_deep()) {
     return absl::FailedPreconditionError(
         absl::StrCat(source, ": ", what, " nested deeper than ", kMaxDocumentDepth, " levels"));
   }
   if (!ok || !sax.error().empty()) {
-    return absl::FailedPreconditionError(
-        absl::StrCat(source, ": not a valid (or a truncated) ", what, " document: ", sax.error()));
+    return absl::FailedPreconditionError(Unparsable(source, what, sax.error()));
   }
   return out;
 }

@@ -1,6 +1,7 @@
 # End-to-end tests with real processes: rtdiff, rtdiff-coordinator and rtdiff-worker on loopback.
 rtdiff_cc_test(NAME service_e2e_test SRCS service_e2e_test.cc
-  DEPS rtdiff::client rtdiff::synthesis rtdiff::hdf5 rtdiff::test_support LABELS slow e2e TIMEOUT 900)
+  DEPS rtdiff::client rtdiff::synthesis rtdiff::hdf5 rtdiff::test_support LABELS slow e2e TIMEOUT 1200
+  ONE_PROCESS)
 add_dependencies(service_e2e_test rtdiff rtdiff-coordinator rtdiff-worker)
 target_compile_definitions(service_e2e_test PRIVATE
   RTDIFF_CLI_BINARY="$<TARGET_FILE:rtdiff>"

@@ -48,7 +48,7 @@ TEST(DocFieldsTest, TruncatedCborAndBadJsonAreRefusedNamingTheSource) {
   const std::vector<uint8_t> cbor = json::to_cbor(json{{"format", "x"}, {"v", {1, 2, 3}}});
   const std::string truncated(cbor.begin(), cbor.end() - 2);
   ExpectError(ParseCbor(truncated, "f.bin").status(), "CBOR");
-  ExpectError(ParseJson("{\"a\": ", "f.bin").status(), "not a valid (or a truncated) JSON");
+  ExpectError(ParseJson("{\"a\": ", "f.bin").status(), "not valid JSON");
   EXPECT_TRUE(ParseCbor(std::string(cbor.begin(), cbor.end()), "f.bin").ok());
 }
 
