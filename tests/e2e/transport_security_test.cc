@@ -172,6 +172,18 @@ class TransportSecurityTest : public ::testing::Test {
     return grpc::CreateChannel(target_, grpc::SslCredentials(ssl));
   }
 
+  // FetchCheckpoint of some digest through `stub`: the status it ends with (no chunk expected).
+  static grpc::Status Fetch(v1::WorkerGateway::Stub& stub) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + seconds(10));
+    v1::FetchCheckpointRequest request;
+    request.set_digest("0000");
+    auto reader = stub.FetchCheckpoint(&context, request);
+    v1::CheckpointChunk chunk;
+    EXPECT_FALSE(reader->Read(&chunk));
+    return reader->Finish();
+  }
+
   static RemoteSynthesisRequest Request(int64_t n) {
     RemoteSynthesisRequest r;
     r.model = "tiny";
@@ -299,14 +311,7 @@ TEST_F(TransportSecurityTest, WorkersWithoutAWorkerCertificateFromTheCaAreRefuse
   auto channel = ChannelWithoutCertificate(Path("ca/ca.pem"));
   auto stub = v1::WorkerGateway::NewStub(channel);
   {
-    grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + seconds(10));
-    v1::FetchCheckpointRequest request;
-    request.set_digest("0000");
-    auto reader = stub->FetchCheckpoint(&context, request);
-    v1::CheckpointChunk chunk;
-    EXPECT_FALSE(reader->Read(&chunk));
-    const grpc::Status status = reader->Finish();
+    const grpc::Status status = Fetch(*stub);
     EXPECT_EQ(status.error_code(), grpc::StatusCode::UNAUTHENTICATED) << status.error_message();
   }
   {
@@ -329,14 +334,7 @@ TEST_F(TransportSecurityTest, WorkersWithoutAWorkerCertificateFromTheCaAreRefuse
     ssl.pem_cert_chain = Slurp(Path("ca/worker-w2.pem"));
     ssl.pem_private_key = Slurp(Path("ca/worker-w2.key"));
     auto w2 = v1::WorkerGateway::NewStub(grpc::CreateChannel(target_, grpc::SslCredentials(ssl)));
-    grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + seconds(10));
-    v1::FetchCheckpointRequest request;
-    request.set_digest("0000");
-    auto reader = w2->FetchCheckpoint(&context, request);
-    v1::CheckpointChunk chunk;
-    EXPECT_FALSE(reader->Read(&chunk));
-    const grpc::Status status = reader->Finish();
+    const grpc::Status status = Fetch(*w2);
     EXPECT_EQ(status.error_code(), grpc::StatusCode::PERMISSION_DENIED) << status.error_message();
     EXPECT_NE(status.error_message().find("spiffe://rtdiff/worker/w2 has no registered worker"),
               std::string::npos)

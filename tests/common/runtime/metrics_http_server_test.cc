@@ -16,14 +16,20 @@
 namespace rtdiff {
 namespace {
 
-// Sends `request` verbatim to 127.0.0.1:port and returns the whole response.
-std::string Exchange(int port, const std::string& request) {
+// A connected socket to 127.0.0.1:port that sends nothing (yet).
+int Connect(int port) {
   const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
   sockaddr_in address{};
   address.sin_family = AF_INET;
   address.sin_port = htons(static_cast<uint16_t>(port));
   address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
   EXPECT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)), 0);
+  return fd;
+}
+
+// Sends `request` verbatim to 127.0.0.1:port and returns the whole response.
+std::string Exchange(int port, const std::string& request) {
+  const int fd = Connect(port);
   EXPECT_EQ(::write(fd, request.data(), request.size()), static_cast<ssize_t>(request.size()));
   std::string response;
   char buffer[4096];
@@ -58,17 +64,6 @@ TEST(MetricsHttpServerTest, AnswersMetricsAndRefusesEverythingElseWithItsStatus)
             std::string::npos);
   EXPECT_NE(Exchange(port, "hello\r\n\r\n").find("400 Bad Request"), std::string::npos);
   EXPECT_EQ(renders.load(), 3) << "refused requests do not render";
-}
-
-// A connected socket to 127.0.0.1:port that sends nothing (yet).
-int Connect(int port) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in address{};
-  address.sin_family = AF_INET;
-  address.sin_port = htons(static_cast<uint16_t>(port));
-  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  EXPECT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)), 0);
-  return fd;
 }
 
 double SecondsOf(const std::function<void()>& f) {
