@@ -10,6 +10,7 @@
 #include <chrono>
 #include <filesystem>
 #include <future>
+#include <limits>
 #include <map>
 #include <thread>
 
@@ -49,6 +50,7 @@ class FakeWorker {
     kServe,          // runs jobs and returns their results
     kDieOnFirstJob,  // sends part of its first job's result, then breaks its stream
     kHoldJobs,       // accepts jobs, never answers
+    kSendNaN,        // returns its results with one observation replaced by NaN
   };
 
   FakeWorker(std::shared_ptr<grpc::Channel> channel, std::string id, Behavior behavior,
@@ -122,6 +124,9 @@ class FakeWorker {
       if (!batch.ok()) {
         ADD_FAILURE() << batch.status();
         break;
+      }
+      if (behavior_ == Behavior::kSendNaN && batch->size() > 0) {
+        batch->observations.data[0] = std::numeric_limits<float>::quiet_NaN();
       }
       std::vector<v1::TransitionBatch> wire = ToWireBatches(*batch, 0, 7);  // several chunks
       for (size_t i = 0; i < wire.size(); ++i) {
@@ -448,17 +453,10 @@ TEST_F(CoordinatorTest, SynthesizeRefusesBadRequestsWithTheirStatus) {
   EXPECT_EQ(Synthesize(ood).status.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
 }
 
-TEST_F(CoordinatorTest, StreamEqualsLocalSynthesisEvenWhenAWorkerDiesMidJob) {
-  StartCoordinator();
-  FakeWorker& doomed = AddWorker(FakeWorker::Behavior::kDieOnFirstJob);
-  ASSERT_TRUE(WaitFor([&] { return coordinator_->serving(); }));
-  AddWorker(FakeWorker::Behavior::kServe);
-  const int64_t n = 50;  // 16 per job: jobs 0..3, the last one cut to 2
-  Stream stream = Synthesize(Request(n, 42));
-  ASSERT_TRUE(stream.status.ok()) << stream.status.error_message();
-  EXPECT_GE(doomed.jobs_received(), 1);
-
-  auto local = synthesizer()->Synthesize(n, 42, nullptr, nullptr);
+// The stream of `n` transitions with `seed` is what local synthesis gives, bit for bit.
+void ExpectSameAsLocal(const Synthesizer& synthesizer, const Stream& stream, int64_t n,
+                       uint64_t seed) {
+  auto local = synthesizer.Synthesize(n, seed, nullptr, nullptr);
   ASSERT_TRUE(local.ok()) << local.status();
   const TransitionBatch& got = stream.batch;
   ASSERT_EQ(got.size(), n);
@@ -478,10 +476,22 @@ TEST_F(CoordinatorTest, StreamEqualsLocalSynthesisEvenWhenAWorkerDiesMidJob) {
   }
   ASSERT_TRUE(stream.summary.has_value());
   EXPECT_EQ(stream.summary->transitions(), n);
-  EXPECT_EQ(stream.summary->jobs(), 4);
-  EXPECT_GE(stream.summary->jobs_retried(), 1);
   EXPECT_EQ(stream.summary->model(), "maze@1");
   EXPECT_EQ(stream.summary->trajectories(), static_cast<int64_t>(local->trajectories.size()));
+}
+
+TEST_F(CoordinatorTest, StreamEqualsLocalSynthesisEvenWhenAWorkerDiesMidJob) {
+  StartCoordinator();
+  FakeWorker& doomed = AddWorker(FakeWorker::Behavior::kDieOnFirstJob);
+  ASSERT_TRUE(WaitFor([&] { return coordinator_->serving(); }));
+  AddWorker(FakeWorker::Behavior::kServe);
+  const int64_t n = 50;  // 16 per job: jobs 0..3, the last one cut to 2
+  Stream stream = Synthesize(Request(n, 42));
+  ASSERT_TRUE(stream.status.ok()) << stream.status.error_message();
+  EXPECT_GE(doomed.jobs_received(), 1);
+  ExpectSameAsLocal(*synthesizer(), stream, n, 42);
+  EXPECT_EQ(stream.summary->jobs(), 4);
+  EXPECT_GE(stream.summary->jobs_retried(), 1);
 
   const std::string metrics = coordinator_->MetricsText();
   // The request is counted when the coordinator's side of the call is done, a moment after the
@@ -492,6 +502,33 @@ TEST_F(CoordinatorTest, StreamEqualsLocalSynthesisEvenWhenAWorkerDiesMidJob) {
   })) << metrics;
   EXPECT_NE(metrics.find("rtdiff_transitions_total 50"), std::string::npos) << metrics;
   EXPECT_NE(metrics.find("rtdiff_workers_connected 1"), std::string::npos) << metrics;
+}
+
+// A worker that returns NaN is disconnected; its job runs again on the honest worker and the
+// stream is still exactly the local one.
+TEST_F(CoordinatorTest, AWorkerSendingNaNIsDisconnectedAndTheStreamIsStillTheLocalOne) {
+  StartCoordinator();
+  FakeWorker& liar = AddWorker(FakeWorker::Behavior::kSendNaN);
+  ASSERT_TRUE(WaitFor([&] { return coordinator_->serving(); }));
+  AddWorker(FakeWorker::Behavior::kServe);
+  const int64_t n = 50;
+  Stream stream = Synthesize(Request(n, 43));
+  ASSERT_TRUE(stream.status.ok()) << stream.status.error_message();
+  ExpectSameAsLocal(*synthesizer(), stream, n, 43);
+  EXPECT_GE(stream.summary->jobs_retried(), 1);
+  EXPECT_GE(liar.jobs_received(), 1);
+  // Disconnected: its stream ends (INVALID_ARGUMENT naming the value, or CANCELLED when a write
+  // to it was in flight) and only the honest worker stays registered.
+  ASSERT_TRUE(WaitFor([&] { return liar.ended(); }));
+  EXPECT_FALSE(liar.status().ok());
+  if (liar.status().error_code() == grpc::StatusCode::INVALID_ARGUMENT) {
+    EXPECT_NE(liar.status().error_message().find("observations of transition 0 is not finite"),
+              std::string::npos)
+        << liar.status().error_message();
+  }
+  EXPECT_TRUE(WaitFor([&] {
+    return coordinator_->MetricsText().find("rtdiff_workers_connected 1") != std::string::npos;
+  })) << coordinator_->MetricsText();
 }
 
 TEST_F(CoordinatorTest, ClientCancelAndDeadlineCancelTheJobsOnTheWorker) {
