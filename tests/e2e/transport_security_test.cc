@@ -172,6 +172,16 @@ class TransportSecurityTest : public ::testing::Test {
     return grpc::CreateChannel(target_, grpc::SslCredentials(ssl));
   }
 
+  // The code of a ListModels call on `channel` (no token, 5 s deadline).
+  static grpc::StatusCode ListModelsCode(const std::shared_ptr<grpc::Channel>& channel) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + seconds(5));
+    v1::ListModelsResponse models;
+    return v1::SynthesisService::NewStub(channel)
+        ->ListModels(&context, v1::ListModelsRequest(), &models)
+        .error_code();
+  }
+
   // FetchCheckpoint of some digest through `stub`: the status it ends with (no chunk expected).
   static grpc::Status Fetch(v1::WorkerGateway::Stub& stub) {
     grpc::ClientContext context;
@@ -286,13 +296,7 @@ TEST_F(TransportSecurityTest, AWorkerWithItsCertificateServesATlsClientAndIsKnow
   EXPECT_EQ(again->actions.data, batch->actions.data);
 
   // A plaintext channel to the TLS port gets nowhere.
-  auto plain = grpc::CreateChannel(target_, grpc::InsecureChannelCredentials());
-  grpc::ClientContext context;
-  context.set_deadline(std::chrono::system_clock::now() + seconds(5));
-  v1::ListModelsResponse models;
-  EXPECT_EQ(v1::SynthesisService::NewStub(plain)
-                ->ListModels(&context, v1::ListModelsRequest(), &models)
-                .error_code(),
+  EXPECT_EQ(ListModelsCode(grpc::CreateChannel(target_, grpc::InsecureChannelCredentials())),
             grpc::StatusCode::UNAVAILABLE);
 }
 
@@ -476,13 +480,7 @@ TEST_F(TransportSecurityTest, TheHealthPortAnswersWithoutCredentialsAndServesNot
   EXPECT_EQ(testing::HealthStatus(health_target_, "rtdiff.v1.SynthesisService"), testing::kServing);
 
   auto plain = grpc::CreateChannel(health_target_, grpc::InsecureChannelCredentials());
-  grpc::ClientContext context;
-  context.set_deadline(std::chrono::system_clock::now() + seconds(5));
-  v1::ListModelsResponse models;
-  EXPECT_EQ(v1::SynthesisService::NewStub(plain)
-                ->ListModels(&context, v1::ListModelsRequest(), &models)
-                .error_code(),
-            grpc::StatusCode::UNIMPLEMENTED);
+  EXPECT_EQ(ListModelsCode(plain), grpc::StatusCode::UNIMPLEMENTED);
   grpc::ClientContext fetch_context;
   fetch_context.set_deadline(std::chrono::system_clock::now() + seconds(5));
   v1::FetchCheckpointRequest request;
@@ -504,13 +502,8 @@ TEST_F(TransportSecurityTest, ARotatedServerCertificateIsUsedByNewConnectionsWit
       {"--tls-cert", Path("live/coordinator.pem"), "--tls-key", Path("live/coordinator.key"),
        "--tls-ca", Path("live/ca.pem"), "--tls-refresh-seconds", "1"},
       "rotate");
-  auto list = [&](const std::string& ca) {
-    auto stub = v1::SynthesisService::NewStub(ChannelWithoutCertificate(ca));
-    grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + seconds(3));
-    v1::ListModelsResponse models;
-    return stub->ListModels(&context, v1::ListModelsRequest(), &models).error_code();
-  };
+  auto list = [&](const std::string& ca) { return ListModelsCode(ChannelWithoutCertificate(ca)); };
+
   EXPECT_EQ(list(Path("ca/ca.pem")), grpc::StatusCode::OK);
   EXPECT_EQ(list(Path("other/ca.pem")), grpc::StatusCode::UNAVAILABLE);
 
