@@ -201,10 +201,8 @@ if [ "$TLS" = 1 ]; then
   CERTS="$RUN_DIR/certs"
   worker_names=()
   for w in $(seq 1 "$K"); do worker_names+=(--worker "local-$w"); done
-  bash "$(dirname "$0")/make_certs.sh" "$CERTS" "${worker_names[@]}" --client trainer > /dev/null
-  token=$(od -An -N16 -tx1 /dev/urandom | tr -d ' \n')
-  (umask 077 && printf 'trainer %s models=* quota=16\n' "$token" > "$CERTS/auth-tokens" &&
-    printf '%s\n' "$token" > "$CERTS/trainer.token")
+  bash "$(dirname "$0")/make_certs.sh" "$CERTS" "${worker_names[@]}" --client trainer \
+    --token trainer '*' 16 > /dev/null
   coordinator_security=(--tls-cert "$CERTS/coordinator.pem" --tls-key "$CERTS/coordinator.key"
     --tls-ca "$CERTS/ca.pem" --auth-tokens "$CERTS/auth-tokens")
   client_security=(--tls-cert "$CERTS/client-trainer.pem" --tls-key "$CERTS/client-trainer.key"

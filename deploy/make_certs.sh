@@ -2,12 +2,16 @@
 # Makes a CA and the certificates an rtdiff cluster needs (docs/security.md), with openssl:
 #
 #   bash deploy/make_certs.sh DIR [--server-name NAME]... [--worker NAME]... [--client NAME]...
+#                                 [--token NAME MODELS QUOTA]...
 #
 #   DIR/ca.pem, ca.key                 the CA (keep ca.key off the cluster)
 #   DIR/coordinator.pem, .key          server certificate: DNS localhost and every --server-name
 #                                      (default rtdiff-coordinator), IP 127.0.0.1 and ::1
 #   DIR/worker-NAME.pem, .key          one per --worker (default w1): URI spiffe://rtdiff/worker/NAME
 #   DIR/client-NAME.pem, .key          one per --client (default trainer): spiffe://rtdiff/client/NAME
+#   DIR/auth-tokens, DIR/NAME.token    with --token: a random bearer token per NAME, the coordinator's
+#                                      --auth-tokens file (`NAME TOKEN models=MODELS quota=QUOTA`)
+#                                      and the client's --auth-token-file
 #
 # Keys are EC P-256, certificates valid for 30 days (RTDIFF_CERT_DAYS). Existing files in DIR are
 # replaced, except the CA when ca.pem and ca.key both exist (so new leaves chain to the same CA).
@@ -18,12 +22,13 @@ if [ $# -lt 1 ]; then
 fi
 DIR="$1"
 shift
-servers=() workers=() clients=()
+servers=() workers=() clients=() tokens=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --server-name) servers+=("$2"); shift 2 ;;
     --worker) workers+=("$2"); shift 2 ;;
     --client) clients+=("$2"); shift 2 ;;
+    --token) tokens+=("$2 $3 $4"); shift 4 ;;
     *) echo "$0: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done
@@ -65,4 +70,13 @@ for c in "${clients[@]}"; do
   leaf "client-$c" "$c" "URI:spiffe://rtdiff/client/$c" clientAuth
 done
 chmod 644 "$DIR"/*.pem
+if [ ${#tokens[@]} -gt 0 ]; then
+  : > "$DIR/auth-tokens"
+  for t in "${tokens[@]}"; do
+    read -r name models quota <<< "$t"
+    token=$(od -An -N16 -tx1 /dev/urandom | tr -d ' \n')
+    printf '%s %s models=%s quota=%s\n' "$name" "$token" "$models" "$quota" >> "$DIR/auth-tokens"
+    printf '%s\n' "$token" > "$DIR/$name.token"
+  done
+fi
 echo "certificates in $DIR: ca.pem, coordinator.pem, ${workers[*]/#/worker-}, ${clients[*]/#/client-} (.pem/.key)"

@@ -64,10 +64,8 @@ if [ "$INSECURE" = 1 ]; then
   echo "== 3. Start a coordinator and two workers on 127.0.0.1 (RTDIFF_QUICKSTART_INSECURE=1: plaintext, no certificates, no tokens)"
 else
   echo "== 3. Start a coordinator and two workers on 127.0.0.1 (TLS, worker certificates, a client token)"
-  bash deploy/make_certs.sh "$CERTS" --worker quickstart-1 --worker quickstart-2 --client trainer
-  token=$(od -An -N16 -tx1 /dev/urandom | tr -d ' \n')
-  (umask 077 && printf 'trainer %s models=umaze quota=4\n' "$token" > "$CERTS/auth-tokens" &&
-    printf '%s\n' "$token" > "$CERTS/trainer.token")
+  bash deploy/make_certs.sh "$CERTS" --worker quickstart-1 --worker quickstart-2 --client trainer \
+    --token trainer umaze 4
   coordinator_security=(--tls-cert "$CERTS/coordinator.pem" --tls-key "$CERTS/coordinator.key"
     --tls-ca "$CERTS/ca.pem" --auth-tokens "$CERTS/auth-tokens")
   client_security=(--tls-cert "$CERTS/client-trainer.pem" --tls-key "$CERTS/client-trainer.key"
