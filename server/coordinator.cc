@@ -168,8 +168,17 @@ absl::StatusOr<std::unique_ptr<Coordinator>> Coordinator::Start(const Coordinato
         options.model_repo, options.model_repo);
   }
 
+  constexpr int64_t kMaxBufferMb = int64_t{1} << 20;
+  for (const auto& [value, field] : {std::pair{options.request_buffer_mb, "request_buffer_mb"},
+                                     std::pair{options.buffer_mb, "buffer_mb"}}) {
+    if (value < 1 || value > kMaxBufferMb) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, " must be in [1, ", kMaxBufferMb, "] MiB, got ", value));
+    }
+  }
   JobSchedulerOptions scheduler_options;
-  scheduler_options.window = options.window;
+  scheduler_options.request_buffer_bytes = options.request_buffer_mb << 20;
+  scheduler_options.total_buffer_bytes = options.buffer_mb << 20;
   scheduler_options.max_attempts = options.max_attempts;
   scheduler_options.max_active_requests = options.max_requests;
   scheduler_options.no_worker_timeout = options.no_worker_timeout;
@@ -243,10 +252,10 @@ absl::StatusOr<std::unique_ptr<Coordinator>> Coordinator::Start(const Coordinato
   d->serving.Attach(d->server->GetHealthCheckService());
   d->housekeeping = std::thread([d] { d->Housekeeping(); });
   spdlog::info(
-      "coordinator {} on port {}: {} models, window {}, {} attempts, heartbeat {} ms, "
-      "at most {} requests",
-      RTDIFF_VERSION, d->port, d->repository->size(), options.window, options.max_attempts,
-      options.heartbeat_ms, options.max_requests);
+      "coordinator {} on port {}: {} models, buffers {} MiB per request and {} MiB in all, {} "
+      "attempts, heartbeat {} ms, at most {} requests",
+      RTDIFF_VERSION, d->port, d->repository->size(), options.request_buffer_mb, options.buffer_mb,
+      options.max_attempts, options.heartbeat_ms, options.max_requests);
   return std::unique_ptr<Coordinator>(new Coordinator(std::move(impl)));
 }
 

@@ -39,11 +39,12 @@ struct CoordinatorOptions {
                                          // grpc.health.v1 (for probes); empty: none
   TransportOptions transport;            // TLS for the gRPC port (common/rpc/transport.h)
   std::string worker_identity_prefix = "/worker/";  // SPIFFE path of worker certificates
-  std::string auth_tokens;      // clients' bearer tokens (auth_tokens.h); empty: no token check
-  int64_t max_requests = 64;    // Synthesize calls at once (RESOURCE_EXHAUSTED beyond)
-  int64_t window = 4;           // jobs per request in flight or buffered
-  int max_attempts = 3;         // attempts per job before ABORTED
-  int64_t heartbeat_ms = 1000;  // worker heartbeat interval; 3 missed: dropped
+  std::string auth_tokens;         // clients' bearer tokens (auth_tokens.h); empty: no token check
+  int64_t max_requests = 64;       // Synthesize calls at once (RESOURCE_EXHAUSTED beyond)
+  int64_t request_buffer_mb = 64;  // job output held or reserved per request (MiB; 1..2^20)
+  int64_t buffer_mb = 512;         // ... for all requests (MiB; 1..2^20; JobScheduler)
+  int max_attempts = 3;            // attempts per job before ABORTED
+  int64_t heartbeat_ms = 1000;     // worker heartbeat interval; 3 missed: dropped
   absl::Duration register_timeout = absl::Seconds(10);   // a Connect stream must register by then
   absl::Duration no_worker_timeout = absl::Seconds(10);  // unfinished requests then UNAVAILABLE
 };

@@ -88,9 +88,16 @@ int main(int argc, char** argv) {
                  "Synthesize requests at once; more get RESOURCE_EXHAUSTED")
       ->capture_default_str()
       ->check(kAtLeastOne);
-  app.add_option("--window", options.window, "Jobs per request in flight or buffered")
+  app.add_option("--request-buffer-mb", options.request_buffer_mb,
+                 "MiB of job output one request may hold or reserve for its running jobs (it "
+                 "runs as many jobs at once as fit and as there are free slots)")
       ->capture_default_str()
-      ->check(kAtLeastOne);
+      ->check(CLI::Range(int64_t{1}, int64_t{1} << 20));
+  app.add_option("--buffer-mb", options.buffer_mb,
+                 "MiB of job output all requests together may hold or reserve (a request holding "
+                 "nothing may always start one job)")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{1}, int64_t{1} << 20));
   app.add_option("--max-attempts", options.max_attempts,
                  "Attempts per job before the request fails with ABORTED")
       ->capture_default_str()

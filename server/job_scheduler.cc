@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include "absl/strings/str_cat.h"
@@ -61,6 +62,16 @@ absl::Status CheckValues(const TransitionBatch& batch, int64_t from) {
   return absl::OkStatus();
 }
 
+// Bytes `batch` holds: its rows (2·obs + action + reward floats, two flag bytes) and records.
+int64_t BatchBytes(const TransitionBatch& batch) {
+  const int64_t row =
+      static_cast<int64_t>(sizeof(float)) *
+          (batch.observations.cols + batch.next_observations.cols + batch.actions.cols + 1) +
+      2;
+  return batch.size() * row +
+         static_cast<int64_t>(batch.trajectories.size() * sizeof(TrajectoryRecord));
+}
+
 absl::StatusCode WorkerCode(int32_t code) {
   if (code <= 0 || code > static_cast<int32_t>(absl::StatusCode::kUnauthenticated)) {
     return absl::StatusCode::kInternal;
@@ -70,6 +81,23 @@ absl::StatusCode WorkerCode(int32_t code) {
 
 }  // namespace
 
+int64_t JobBytesBound(const RequestSpec& spec) {
+  constexpr int64_t kMax = std::numeric_limits<int64_t>::max();
+  const int64_t row =
+      static_cast<int64_t>(sizeof(float)) * (2 * spec.obs_dim + spec.action_dim + 1) + 2;
+  int64_t records = 0, rows = 0, row_bytes = 0, record_bytes = 0, total = 0;
+  if (__builtin_mul_overflow(spec.options.states_per_job(), spec.options.noises_per_state(),
+                             &records) ||
+      __builtin_mul_overflow(records, spec.max_trajectory_length, &rows) ||
+      __builtin_mul_overflow(rows, row, &row_bytes) ||
+      __builtin_mul_overflow(records, static_cast<int64_t>(sizeof(TrajectoryRecord)),
+                             &record_bytes) ||
+      __builtin_add_overflow(row_bytes, record_bytes, &total)) {
+    return kMax;
+  }
+  return total;
+}
+
 void JobScheduler::Effects::Run() {
   for (auto& [channel, message] : sends) channel->Send(std::move(message));
   for (const std::shared_ptr<RequestObserver>& observer : wakes) observer->OnOutputReady();
@@ -77,8 +105,13 @@ void JobScheduler::Effects::Run() {
 }
 
 absl::StatusOr<std::unique_ptr<JobScheduler>> JobScheduler::Create(JobSchedulerOptions options) {
-  if (options.window < 1) {
-    return absl::InvalidArgumentError(absl::StrCat("window must be >= 1, got ", options.window));
+  if (options.request_buffer_bytes < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("request_buffer_bytes must be >= 1, got ", options.request_buffer_bytes));
+  }
+  if (options.total_buffer_bytes < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("total_buffer_bytes must be >= 1, got ", options.total_buffer_bytes));
   }
   if (options.max_attempts < 1) {
     return absl::InvalidArgumentError(
@@ -116,6 +149,16 @@ absl::StatusOr<std::string> JobScheduler::AddRequest(RequestSpec spec,
         "request spec needs num_transitions, K·n·L and obs_dim > 0, got ", spec.num_transitions,
         ", ", spec.max_transitions_per_job(), ", ", spec.obs_dim));
   }
+  const int64_t job_bytes = JobBytesBound(spec);
+  if (job_bytes > options_.request_buffer_bytes) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "options: one job of this request may hold ", job_bytes, " bytes (states_per_job · ",
+        "noises_per_state · horizon = ", spec.max_transitions_per_job(),
+        " transitions), more than the coordinator's per-request buffer of ",
+        options_.request_buffer_bytes,
+        " bytes (rtdiff-coordinator --request-buffer-mb); lower states_per_job or "
+        "noises_per_state"));
+  }
   Effects fx;
   std::string id;
   {
@@ -136,6 +179,7 @@ absl::StatusOr<std::string> JobScheduler::AddRequest(RequestSpec spec,
     Request& r = requests_[seq];
     r.id = id;
     r.spec = std::move(spec);
+    r.job_bytes_bound = job_bytes;
     r.observer = std::move(observer);
     r.started = options_.clock();
     r.summary.set_model(r.spec.model);
@@ -168,10 +212,10 @@ RequestOutput JobScheduler::TakeOutput(const std::string& request_id) {
       out.status = absl::CancelledError(absl::StrCat("request ", request_id, " is not active"));
       return out;
     }
-    if (r->output_taken) {  // the previous output has been written: it leaves the window
+    if (r->output_taken) {  // the previous output has been written: its bytes are free
       r->output_taken = false;
-      ++r->acked;
-      Advance(*r, fx);
+      Reserve(*r, -r->taken_bytes);
+      r->taken_bytes = 0;
       AssignJobs(fx);
     }
     if (r->state == RequestState::kFailed) {
@@ -180,6 +224,8 @@ RequestOutput JobScheduler::TakeOutput(const std::string& request_id) {
     } else if (!r->outbox.empty()) {
       out = std::move(r->outbox.front());
       r->outbox.pop_front();
+      r->taken_bytes = r->outbox_bytes.front();
+      r->outbox_bytes.pop_front();
       r->output_taken = true;
     } else if (r->state == RequestState::kComplete && !r->summary_taken) {
       r->summary_taken = true;
@@ -203,6 +249,7 @@ void JobScheduler::CancelRequest(const std::string& request_id) {
                    r->spec.num_transitions);
     }
     CancelJobs(*r, fx);
+    Reserve(*r, -r->reserved_bytes);
     const auto seq = request_seq_.find(request_id);
     requests_.erase(seq->second);
     request_seq_.erase(seq);
@@ -218,7 +265,7 @@ void JobScheduler::Wake(Request& r, Effects& fx) {
   }
 }
 
-// Delivers completed jobs in order, then creates the jobs the window and N allow.
+// Delivers completed jobs in order.
 void JobScheduler::Advance(Request& r, Effects& fx) {
   while (r.state == RequestState::kActive) {
     const auto it = r.jobs.find(r.next_delivery);
@@ -237,24 +284,30 @@ void JobScheduler::Advance(Request& r, Effects& fx) {
            fx);
     }
   }
-  if (r.state != RequestState::kActive) return;
+  PublishQueueDepth();
+}
+
+bool JobScheduler::MayCreateJob(const Request& r) const {
+  if (r.state != RequestState::kActive) return false;
   // A pending job is expected to yield what this request's completed jobs yielded on average
   // (at least 1), or K·n·L before any completed. With OOD truncation a job yields far less than
   // K·n·L, and counting pending jobs at the maximum would keep only one or two in flight.
   const int64_t per_job =
       r.jobs_done == 0 ? r.spec.max_transitions_per_job()
                        : std::max<int64_t>(1, (r.yield_done + r.jobs_done - 1) / r.jobs_done);
-  while (r.next_job < r.acked + options_.window) {
-    // Stop once the jobs in hand are expected to reach N (if they fall short, more follow).
-    int64_t reachable = r.delivered;
-    for (const auto& [index, job] : r.jobs) {
-      reachable += job.state == JobState::kDone ? job.result.size() : per_job;
-    }
-    if (reachable >= r.spec.num_transitions) break;
-    Job& job = r.jobs[r.next_job];
-    job.index = r.next_job++;
+  // Stop once the jobs in hand are expected to reach N (if they fall short, more follow).
+  if (r.delivered + r.done_rows + r.unfinished_jobs * per_job >= r.spec.num_transitions) {
+    return false;
   }
-  PublishQueueDepth();
+  if (r.reserved_bytes == 0) return true;  // one job always: nobody else can starve this one
+  return r.job_bytes_bound <= options_.request_buffer_bytes - r.reserved_bytes &&
+         r.job_bytes_bound <= options_.total_buffer_bytes - reserved_bytes_;
+}
+
+void JobScheduler::Reserve(Request& r, int64_t delta) {
+  r.reserved_bytes += delta;
+  reserved_bytes_ += delta;
+  if (options_.metrics != nullptr) options_.metrics->SetBufferedBytes(reserved_bytes_);
 }
 
 void JobScheduler::Deliver(Request& r, Job& job, Effects& fx) {
@@ -263,6 +316,7 @@ void JobScheduler::Deliver(Request& r, Job& job, Effects& fx) {
   out.job = job.index;
   out.stream_offset = r.delivered;
   const int64_t remaining = r.spec.num_transitions - r.delivered;
+  r.done_rows -= job.result.size();
   if (job.result.size() < remaining) {
     // Kept whole (Append would copy it unchanged: same rows, records from offset 0).
     out.batch = std::move(job.result);
@@ -289,7 +343,11 @@ void JobScheduler::Deliver(Request& r, Job& job, Effects& fx) {
   if (options_.metrics != nullptr) options_.metrics->TransitionsDelivered(kept);
   spdlog::debug("request {} job {}: delivered {} transitions (stream {}..{})", r.id, job.index,
                 kept, out.stream_offset, r.delivered);
+  const int64_t bytes = BatchBytes(out.batch);
+  Reserve(r, bytes - job.reserved);
+  job.reserved = 0;
   r.outbox.push_back(std::move(out));
+  r.outbox_bytes.push_back(bytes);
   Wake(r, fx);
 }
 
@@ -306,6 +364,8 @@ void JobScheduler::Fail(Request& r, const absl::Status& status, Effects& fx) {
   if (r.state == RequestState::kFailed) return;
   CancelJobs(r, fx);
   r.outbox.clear();
+  for (const int64_t bytes : r.outbox_bytes) Reserve(r, -bytes);
+  r.outbox_bytes.clear();
   r.state = RequestState::kFailed;
   r.status = status;
   spdlog::warn("request {}: failed after {} of {} transitions: {}", r.id, r.delivered,
@@ -315,6 +375,7 @@ void JobScheduler::Fail(Request& r, const absl::Status& status, Effects& fx) {
 
 void JobScheduler::CancelJobs(Request& r, Effects& fx) {
   for (auto& [index, job] : r.jobs) {
+    Reserve(r, -job.reserved);
     if (job.state != JobState::kRunning) continue;
     const auto worker = workers_.find(job.worker);
     if (worker != workers_.end()) {
@@ -327,6 +388,9 @@ void JobScheduler::CancelJobs(Request& r, Effects& fx) {
     if (options_.metrics != nullptr) options_.metrics->JobEnded(JobOutcome::kCancelled);
   }
   r.jobs.clear();
+  r.unfinished_jobs = 0;
+  r.queued_jobs = 0;
+  r.done_rows = 0;
   PublishQueueDepth();
 }
 
@@ -341,6 +405,7 @@ void JobScheduler::Retry(Request& r, Job& job, const absl::Status& why, Effects&
   spdlog::warn("request {} job {}: attempt {} failed ({}); re-queued", r.id, job.index,
                job.attempt_id, why.ToString());
   job.state = JobState::kQueued;
+  ++r.queued_jobs;
   job.result = TransitionBatch();
   r.summary.set_jobs_retried(r.summary.jobs_retried() + 1);
   if (options_.metrics != nullptr) options_.metrics->JobRetried();
@@ -363,14 +428,26 @@ void JobScheduler::AssignJobs(Effects& fx) {
       auto it = pass == 0 ? requests_.upper_bound(round_robin_after_) : requests_.begin();
       const auto end = pass == 0 ? requests_.end() : requests_.upper_bound(round_robin_after_);
       for (; it != end && job == nullptr; ++it) {
-        if (it->second.state != RequestState::kActive) continue;
-        for (auto& [index, candidate] : it->second.jobs) {
-          if (candidate.state == JobState::kQueued) {
-            request = &it->second;
-            job = &candidate;
-            round_robin_after_ = it->first;
-            break;
+        Request& r = it->second;
+        if (r.state != RequestState::kActive) continue;
+        if (r.queued_jobs > 0) {  // a retry first
+          for (auto& [index, candidate] : r.jobs) {
+            if (candidate.state == JobState::kQueued) {
+              job = &candidate;
+              break;
+            }
           }
+        } else if (MayCreateJob(r)) {
+          job = &r.jobs[r.next_job];
+          job->index = r.next_job++;
+          job->reserved = r.job_bytes_bound;
+          ++r.unfinished_jobs;
+          ++r.queued_jobs;
+          Reserve(r, r.job_bytes_bound);
+        }
+        if (job != nullptr) {
+          request = &r;
+          round_robin_after_ = it->first;
         }
       }
     }
@@ -396,6 +473,7 @@ void JobScheduler::AssignJobs(Effects& fx) {
 
 void JobScheduler::StartAttempt(Request& r, Job& job, WorkerSession session, Worker& worker,
                                 Effects& fx) {
+  --r.queued_jobs;
   ++job.attempts;
   job.attempt_id = absl::StrCat(r.id, "/", job.index, "/", job.attempts);
   job.state = JobState::kRunning;
@@ -448,9 +526,10 @@ JobScheduler::Job* JobScheduler::LiveAttempt(WorkerSession session, const std::s
 
 void JobScheduler::PublishQueueDepth() {
   if (options_.metrics == nullptr) return;
+  // Retries waiting for a slot, and one per request that would start a new job if it had one.
   int64_t queued = 0;
   for (const auto& [seq, r] : requests_) {
-    for (const auto& [index, job] : r.jobs) queued += job.state == JobState::kQueued;
+    queued += r.queued_jobs > 0 ? r.queued_jobs : MayCreateJob(r);
   }
   options_.metrics->SetQueueDepth(queued);
 }
@@ -533,6 +612,11 @@ void JobScheduler::OnResult(WorkerSession session, const v1::JobResultChunk& chu
     } else if (chunk.last()) {
       EndAttempt(chunk.job_id());
       job->state = JobState::kDone;
+      --r->unfinished_jobs;
+      r->done_rows += job->result.size();
+      const int64_t bytes = BatchBytes(job->result);
+      Reserve(*r, bytes - job->reserved);
+      job->reserved = bytes;
       job->sampler_steps = chunk.sampler_steps();
       ++r->jobs_done;
       r->yield_done += job->result.size();
@@ -616,6 +700,7 @@ JobScheduler::Stats JobScheduler::GetStats() const {
   Stats stats;
   stats.requests = static_cast<int64_t>(requests_.size());
   stats.workers = static_cast<int64_t>(workers_.size());
+  stats.buffered_bytes = reserved_bytes_;
   for (const auto& [seq, r] : requests_) {
     for (const auto& [index, job] : r.jobs) {
       stats.queued_jobs += job.state == JobState::kQueued;

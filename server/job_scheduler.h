@@ -4,11 +4,21 @@
 // interfaces below, so tests drive it with direct calls.
 //
 // Per request:
-//   - Jobs 0, 1, 2, … are created lazily, only inside the request's window: job j exists only when
-//     j < (jobs whose output the client has been sent) + window, and only while the jobs already
-//     created could still fall short of N (upper bound: K·n·L transitions per job). Buffered,
-//     running and queued jobs of a request therefore never exceed `window`, whatever N is: a slow
-//     client slows its workers, and coordinator memory stays bounded.
+//   - Jobs 0, 1, 2, … are created lazily, when a worker slot is free for them (see Placement),
+//     and only while the jobs already created could still fall short of N: each unfinished job
+//     counts at the mean yield of the request's completed jobs (at least 1), or at its maximum
+//     K·n·L before any completed.
+//   - Memory is bounded by bytes, not by job count. A job reserves its largest possible output
+//     (JobBytesBound: K·n·L rows and K·n trajectory records) from creation until it is done, then
+//     what it really holds, until its output has been written to the client (the TakeOutput()
+//     after the one that returned it). A job is created only when the request's reservations
+//     plus the new job's bound fit in `request_buffer_bytes` and all requests' reservations plus
+//     the bound fit in `total_buffer_bytes` — except that a request holding nothing may always
+//     start one job, so a reader that never reads cannot starve the others. Coordinator memory
+//     for results is therefore at most total_buffer_bytes + max_active_requests ·
+//     request_buffer_bytes in the worst case and total_buffer_bytes when requests are few; a
+//     slow client slows only its own workers. A request one of whose jobs could exceed
+//     request_buffer_bytes is refused at admission.
 //   - A job attempt has the id "<request id>/<job index>/<attempt>" (attempts count from 1).
 //   - A job's result is accepted only when complete (every JobResultChunk up to `last`); the
 //     partial result of a lost worker is discarded and the job re-queued (any free slot: the lost
@@ -29,8 +39,10 @@
 //     FAILED_PRECONDITION (as Synthesizer::Synthesize does).
 //   - With no worker connected for `no_worker_timeout` (checked by Tick()), unfinished requests
 //     fail with UNAVAILABLE.
-// Placement: free slots go round-robin across requests (one job per request per turn), each job
-// to the worker with the most free slots. A cancelled attempt frees its slot at once (the worker
+// Placement: free slots go round-robin across requests in admission order, one job per request
+// per turn (a queued retry first, else a new job if the request may create one), so concurrent
+// requests share the slots equally whatever their N; each job goes to the worker with the most
+// free slots. A cancelled attempt frees its slot at once (the worker
 // stops it within one sampling step).
 //
 // Thread-safety: thread-safe; one internal mutex guards all state. Calls into WorkerChannel and
@@ -115,11 +127,16 @@ struct RequestOutput {
   absl::Status status;           // kError: the request failed (nothing follows)
 };
 
+// The most bytes a job of `spec` can hold in the coordinator: K·n·L rows of (2·obs_dim +
+// action_dim + 1) floats and 2 flag bytes, plus K·n trajectory records. Saturates at INT64_MAX.
+int64_t JobBytesBound(const RequestSpec& spec);
+
 struct JobSchedulerOptions {
-  int64_t window = 4;                // jobs per request in flight or buffered (>= 1)
-  int max_attempts = 3;              // attempts per job before ABORTED (>= 1)
-  int64_t max_active_requests = 64;  // more at once: RESOURCE_EXHAUSTED (>= 1)
-  int64_t max_barren_jobs = 100;     // consecutive empty jobs before FAILED_PRECONDITION (>= 1)
+  int64_t request_buffer_bytes = int64_t{64} << 20;  // per request, see above (>= 1)
+  int64_t total_buffer_bytes = int64_t{512} << 20;   // all requests, see above (>= 1)
+  int max_attempts = 3;                              // attempts per job before ABORTED (>= 1)
+  int64_t max_active_requests = 64;                  // more at once: RESOURCE_EXHAUSTED (>= 1)
+  int64_t max_barren_jobs = 100;  // consecutive empty jobs before FAILED_PRECONDITION (>= 1)
   absl::Duration no_worker_timeout = absl::Seconds(10);  // see Tick()
   std::function<absl::Time()> clock = [] { return absl::Now(); };
   CoordinatorMetrics* metrics = nullptr;  // optional; not owned, must outlive the scheduler
@@ -138,7 +155,7 @@ class JobScheduler {
   [[nodiscard]] absl::StatusOr<std::string> AddRequest(RequestSpec spec,
                                                        std::weak_ptr<RequestObserver> observer);
   // The request's next output. Taking an output means the previous one has been fully written to
-  // the client (it leaves the window). kBatch outputs come in job order; then one kSummary, or a
+  // the client (its bytes are released). kBatch outputs come in job order; then one kSummary, or a
   // kError at any point. kNothing: wait for OnOutputReady().
   RequestOutput TakeOutput(const std::string& request_id);
   // Ends a request (client gone, cancelled, finished): cancels its running jobs on the workers
@@ -161,8 +178,9 @@ class JobScheduler {
   struct Stats {
     int64_t requests = 0;
     int64_t workers = 0;
-    int64_t queued_jobs = 0;   // created, waiting for a slot
-    int64_t running_jobs = 0;  // assigned to a worker
+    int64_t queued_jobs = 0;     // created, waiting for a slot
+    int64_t running_jobs = 0;    // assigned to a worker
+    int64_t buffered_bytes = 0;  // reserved by all requests (see above)
   };
   Stats GetStats() const;
 
@@ -177,6 +195,7 @@ class JobScheduler {
     std::optional<WorkerSession> avoid;  // the worker of the last failed attempt
     TransitionBatch result;              // partial while kRunning, complete when kDone
     int64_t sampler_steps = 0;
+    int64_t reserved = 0;  // bytes: JobBytesBound until done, then the result's size
   };
   enum class RequestState { kActive, kComplete, kFailed };
   struct Request {
@@ -186,14 +205,20 @@ class JobScheduler {
     RequestState state = RequestState::kActive;
     absl::Status status;  // kFailed
     absl::Time started;
+    int64_t job_bytes_bound = 0;  // JobBytesBound(spec)
     int64_t next_job = 0;         // next job index to create
     int64_t next_delivery = 0;    // next job index to deliver
-    int64_t acked = 0;            // jobs whose output was fully written to the client
     bool output_taken = false;    // an output is being written
     std::map<int64_t, Job> jobs;  // created, not yet delivered
+    int64_t unfinished_jobs = 0;  // of `jobs`: queued or running
+    int64_t queued_jobs = 0;      // of `jobs`: queued (retries waiting for a slot)
+    int64_t done_rows = 0;        // of `jobs`: transitions of the done ones
     std::deque<RequestOutput> outbox;
-    int64_t delivered = 0;   // transitions
-    int64_t barren_run = 0;  // consecutive jobs without a transition
+    std::deque<int64_t> outbox_bytes;  // per outbox entry
+    int64_t taken_bytes = 0;           // of the output being written
+    int64_t reserved_bytes = 0;        // jobs + outbox + taken_bytes
+    int64_t delivered = 0;             // transitions
+    int64_t barren_run = 0;            // consecutive jobs without a transition
     int64_t jobs_done = 0;   // jobs completed (delivered or waiting), for the yield estimate
     int64_t yield_done = 0;  // their transitions, before the cut at N
     bool summary_taken = false;
@@ -239,6 +264,10 @@ class JobScheduler {
   Job* LiveAttempt(WorkerSession session, const std::string& attempt_id, Request** request)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void Wake(Request& r, Effects& fx) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Whether `r` may create its next job now (N not yet expected, bytes available).
+  bool MayCreateJob(const Request& r) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Changes `r`'s reservation by `delta` bytes (and the total).
+  void Reserve(Request& r, int64_t delta) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void PublishQueueDepth() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const JobSchedulerOptions options_;
@@ -251,6 +280,7 @@ class JobScheduler {
   std::unordered_map<std::string, AttemptRef> attempts_ ABSL_GUARDED_BY(mu_);  // live, by id
   uint64_t next_request_seq_ ABSL_GUARDED_BY(mu_) = 1;
   uint64_t round_robin_after_ ABSL_GUARDED_BY(mu_) = 0;  // last request served a slot
+  int64_t reserved_bytes_ ABSL_GUARDED_BY(mu_) = 0;      // all requests' reserved_bytes
   absl::Time no_workers_since_ ABSL_GUARDED_BY(mu_);
   absl::Status shutdown_ ABSL_GUARDED_BY(mu_);
 };

@@ -60,6 +60,12 @@ struct CoordinatorMetrics::Impl {
                                        .Help("Jobs waiting for a free worker slot")
                                        .Register(*registry)
                                        .Add({});
+  prometheus::Gauge& buffered_bytes =
+      prometheus::BuildGauge()
+          .Name("rtdiff_buffered_bytes")
+          .Help("Bytes of job output the coordinator holds or reserves for unfinished jobs")
+          .Register(*registry)
+          .Add({});
   prometheus::Histogram& trajectory_length =
       prometheus::BuildHistogram()
           .Name("rtdiff_trajectory_length")
@@ -146,6 +152,10 @@ void CoordinatorMetrics::JobRetried() { impl_->jobs_retried.Increment(); }
 
 void CoordinatorMetrics::SetWorkersConnected(int64_t workers) {
   impl_->workers.Set(static_cast<double>(workers));
+}
+
+void CoordinatorMetrics::SetBufferedBytes(int64_t bytes) {
+  impl_->buffered_bytes.Set(static_cast<double>(bytes));
 }
 
 void CoordinatorMetrics::SetQueueDepth(int64_t jobs) {

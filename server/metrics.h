@@ -56,6 +56,7 @@ class CoordinatorMetrics {
   void JobRetried();
   void SetWorkersConnected(int64_t workers);
   void SetQueueDepth(int64_t jobs);
+  void SetBufferedBytes(int64_t bytes);
   void TrajectoryDelivered(int64_t kept_length);
   void SamplerSteps(int64_t steps);
   // A call refused with UNAUTHENTICATED or PERMISSION_DENIED by the access policy.

@@ -130,13 +130,15 @@ class ServiceE2eTest : public ::testing::Test {
   }
 
   // Starts rtdiff-coordinator on `repo` (127.0.0.1, port `port` or any) and reads its ports.
-  void StartCoordinator(const std::string& repo, int port = 0) {
+  void StartCoordinator(const std::string& repo, int port = 0,
+                        const std::vector<std::string>& extra_args = {}) {
     const std::string log = Path(absl::StrCat("coordinator-", ++processes_, ".log"));
-    coordinator_ = std::make_unique<ChildProcess>(
-        kCoordinator,
-        std::vector<std::string>{"--listen", absl::StrCat("127.0.0.1:", port), "--model-repo", repo,
-                                 "--metrics-listen", "127.0.0.1:0", "--heartbeat-ms", "500"},
-        log);
+    std::vector<std::string> args = {"--listen",         absl::StrCat("127.0.0.1:", port),
+                                     "--model-repo",     repo,
+                                     "--metrics-listen", "127.0.0.1:0",
+                                     "--heartbeat-ms",   "500"};
+    args.insert(args.end(), extra_args.begin(), extra_args.end());
+    coordinator_ = std::make_unique<ChildProcess>(kCoordinator, args, log);
     std::smatch m;
     const std::string listening =
         coordinator_->ReadLineStartingWith("rtdiff-coordinator listening", seconds(30));
@@ -402,11 +404,13 @@ TEST_F(ServiceE2eTest, BadRequestsGetTheirStatusAndOthersCarryOn) {
 }
 
 TEST_F(ServiceE2eTest, ASlowReaderKeepsCoordinatorMemoryBounded) {
-  StartCoordinator(Path("repo"));
+  constexpr int kBufferMb = 8;
+  StartCoordinator(Path("repo"), 0, {"--request-buffer-mb", std::to_string(kBufferMb)});
   StartWorker();
   StartWorker();
   // ~1.5M transitions (≈ 70 MB on the wire) from fast jobs; the reader stops for 4 s after the
   // first batch while the workers could keep producing.
+  double buffered_peak = 0;
   RemoteSynthesisRequest r;
   r.model = "maze";
   r.num_transitions = 1500000;
@@ -423,6 +427,7 @@ TEST_F(ServiceE2eTest, ASlowReaderKeepsCoordinatorMemoryBounded) {
             std::this_thread::sleep_for(milliseconds(100));
             peak = std::max(peak, coordinator_->ResidentBytes());
           }
+          buffered_peak = MetricValue(CoordinatorMetrics(), "rtdiff_buffered_bytes");
         }
         received += run.size();
         return absl::OkStatus();
@@ -437,7 +442,11 @@ TEST_F(ServiceE2eTest, ASlowReaderKeepsCoordinatorMemoryBounded) {
       "%.1f MB of transitions\n",
       static_cast<double>(baseline) / (1 << 20), grown_mb,
       static_cast<double>(r.num_transitions) * 11 * 4 / (1 << 20));
-  EXPECT_LT(grown_mb, 24.0);
+  // The reservations stay within the request's buffer; RSS may add gRPC's buffers and the heap's
+  // slack on top.
+  EXPECT_GT(buffered_peak, 0);
+  EXPECT_LE(buffered_peak, kBufferMb << 20);
+  EXPECT_LT(grown_mb, kBufferMb + 16.0);
 }
 
 TEST_F(ServiceE2eTest, AWorkerRefusesACorruptCheckpointNamingTheDigest) {

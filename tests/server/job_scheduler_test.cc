@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <deque>
 #include <functional>
 #include <limits>
 #include <map>
@@ -173,7 +174,7 @@ TEST_F(JobSchedulerTest, DeliversInJobOrderWhenJobsCompleteOutOfOrder) {
   auto s = Make();
   auto w = AddWorker(*s, 1, 8);
   const std::string id = Add(*s, Spec(100));
-  // 100 needs > 3 jobs of at most 30: jobs 0..3 (the window) go out.
+  // 100 needs > 3 jobs of at most 30: jobs 0..3 go out, not 8 (the yield estimate).
   ASSERT_EQ(w->Assigned(), (std::vector<std::string>{"r-1/0/1", "r-1/1/1", "r-1/2/1", "r-1/3/1"}));
   for (int job : {3, 1, 2}) Complete(*s, 1, absl::StrCat("r-1/", job, "/1"), JobOutput(job, kTen));
   EXPECT_TRUE(Drain(*s, id).batches.empty());  // job 0 holds the others back
@@ -254,23 +255,121 @@ TEST_F(JobSchedulerTest, RetriesALostWorkersJobElsewhereAndDiscardsItsPartialRes
   EXPECT_EQ(d.summary->transitions(), 10);
 }
 
-TEST_F(JobSchedulerTest, NeverRunsAJobPastTheWindowBeforeTheClientTookTheEarlierOnes) {
+// Bytes a finished kTen job holds: 10 rows of 2+2+1+1 floats and 2 flag bytes, 5 records.
+constexpr int64_t kTenBytes = 10 * (6 * 4 + 2) + 5 * static_cast<int64_t>(sizeof(TrajectoryRecord));
+
+TEST_F(JobSchedulerTest, RunsAsManyJobsAsTheRequestBufferHoldsAndFreesBytesAsTheClientReads) {
+  const int64_t bound = JobBytesBound(Spec(1));
+  ASSERT_EQ(bound, 30 * 26 + 10 * static_cast<int64_t>(sizeof(TrajectoryRecord)));
   JobSchedulerOptions options;
-  options.window = 2;
+  options.request_buffer_bytes = 2 * bound;  // two unfinished jobs, or one and some output
   auto s = Make(options);
   auto w = AddWorker(*s, 1, 8);
   const std::string id = Add(*s, Spec(1000000));
   ASSERT_EQ(w->Assigned().size(), 2u);
+  EXPECT_EQ(s->GetStats().buffered_bytes, 2 * bound);
   Complete(*s, 1, "r-1/0/1", JobOutput(0, kTen));
+  EXPECT_EQ(s->GetStats().buffered_bytes, bound + kTenBytes);
+  EXPECT_EQ(w->Assigned().size(), 2u);  // job 1's bound and job 0's output leave no room
   Complete(*s, 1, "r-1/1/1", JobOutput(1, kTen));
-  EXPECT_EQ(w->Assigned().size(), 2u);  // both buffered, none sent: the window is full
-  EXPECT_EQ(s->TakeOutput(id).job, 0);  // being written to the client
-  EXPECT_EQ(w->Assigned().size(), 2u);
-  EXPECT_EQ(s->TakeOutput(id).job, 1);  // job 0 was written: job 2 may start
-  EXPECT_EQ(w->Assigned().size(), 3u);
+  ASSERT_EQ(w->Assigned().size(), 3u);  // two outputs of kTenBytes leave room for one bound
   EXPECT_EQ(w->LastJob().job_index(), 2);
+  EXPECT_EQ(s->GetStats().buffered_bytes, 2 * kTenBytes + bound);
+  EXPECT_EQ(s->TakeOutput(id).job, 0);  // being written to the client: still held
+  EXPECT_EQ(s->GetStats().buffered_bytes, 2 * kTenBytes + bound);
+  EXPECT_EQ(s->TakeOutput(id).job, 1);  // job 0 was written: its bytes are free
+  EXPECT_EQ(s->GetStats().buffered_bytes, kTenBytes + bound);
+  EXPECT_EQ(w->Assigned().size(), 3u);
   EXPECT_EQ(s->TakeOutput(id).kind, RequestOutput::Kind::kNothing);
-  EXPECT_EQ(w->Assigned().size(), 4u);  // job 1 was written: job 3 may start
+  ASSERT_EQ(w->Assigned().size(), 4u);  // job 1 was written: job 3 fits
+  EXPECT_EQ(s->GetStats().buffered_bytes, 2 * bound);
+  s->CancelRequest(id);
+  EXPECT_EQ(s->GetStats().buffered_bytes, 0);
+}
+
+TEST_F(JobSchedulerTest, RefusesARequestWhoseJobCannotFitItsBuffer) {
+  JobSchedulerOptions options;
+  options.request_buffer_bytes = JobBytesBound(Spec(1)) - 1;
+  auto s = Make(options);
+  AddWorker(*s, 1, 1);
+  absl::StatusOr<std::string> id = s->AddRequest(Spec(10), observer_);
+  ASSERT_EQ(id.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(id.status().message().find("--request-buffer-mb"), std::string::npos) << id.status();
+  EXPECT_NE(id.status().message().find("states_per_job"), std::string::npos) << id.status();
+  options.request_buffer_bytes = 0;
+  EXPECT_EQ(JobScheduler::Create(options).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+TEST_F(JobSchedulerTest, OneRequestUsesEveryFreeSlotWhenItsBufferAllows) {
+  auto s = Make();
+  auto a = AddWorker(*s, 1, 8);
+  auto b = AddWorker(*s, 2, 8);
+  Add(*s, Spec(1000000));
+  EXPECT_EQ(a->Assigned().size(), 8u);
+  EXPECT_EQ(b->Assigned().size(), 8u);
+  EXPECT_EQ(s->GetStats().running_jobs, 16);
+  auto c = AddWorker(*s, 3, 4);  // capacity added later is used at once
+  EXPECT_EQ(c->Assigned().size(), 4u);
+}
+
+TEST_F(JobSchedulerTest, TheTotalBufferBoundsAllRequestsButEveryRequestMayRunOneJob) {
+  const int64_t bound = JobBytesBound(Spec(1));
+  JobSchedulerOptions options;
+  options.total_buffer_bytes = bound + kTenBytes;
+  auto s = Make(options);
+  auto w = AddWorker(*s, 1, 8);
+  const std::string slow = Add(*s, Spec(1000000));  // a reader that never reads
+  EXPECT_EQ(w->Assigned(), std::vector<std::string>{"r-1/0/1"});
+  Complete(*s, 1, "r-1/0/1", JobOutput(0, kTen));
+  EXPECT_EQ(w->Assigned().size(), 2u);  // kTenBytes + bound fit
+  Complete(*s, 1, "r-1/1/1", JobOutput(1, kTen));
+  EXPECT_EQ(w->Assigned().size(), 2u);  // 2·kTenBytes + bound would not
+  EXPECT_EQ(s->GetStats().buffered_bytes, 2 * kTenBytes);
+  // The total is nearly spent, yet a second request still runs (one job at a time).
+  const std::string other = Add(*s, Spec(20));
+  ASSERT_EQ(w->Assigned().size(), 3u);
+  EXPECT_EQ(w->LastJob().job_id(), "r-2/0/1");
+  Complete(*s, 1, "r-2/0/1", JobOutput(0, kTen));
+  EXPECT_EQ(w->Assigned().size(), 3u);  // it holds its output now: no second job yet
+  EXPECT_EQ(Drain(*s, other).batches.size(), 1u);
+  ASSERT_EQ(w->Assigned().size(), 4u);  // written: it holds nothing and runs its next job
+  Complete(*s, 1, "r-2/1/1", JobOutput(1, kTen));
+  Drained d = Drain(*s, other);
+  ASSERT_TRUE(d.summary.has_value());
+  EXPECT_EQ(d.summary->transitions(), 20);
+  EXPECT_EQ(s->GetStats().buffered_bytes, 2 * kTenBytes);  // the slow reader's, still held
+  s->CancelRequest(other);
+  s->CancelRequest(slow);
+  EXPECT_EQ(s->GetStats().buffered_bytes, 0);
+}
+
+TEST_F(JobSchedulerTest, ConcurrentRequestsGetFreedSlotsInTurn) {
+  auto s = Make();
+  auto w = AddWorker(*s, 1, 3);
+  const std::string a = Add(*s, Spec(1000000));  // takes all three slots: it is alone
+  const std::string b = Add(*s, Spec(1000000));
+  std::map<std::string, int> started = {{"r-1", 0}, {"r-2", 0}};
+  std::vector<std::string> assigned = w->Assigned();
+  std::deque<std::string> running(assigned.begin(), assigned.end());
+  size_t seen = assigned.size();
+  for (int round = 0; round < 40; ++round) {
+    // Complete the oldest running attempt, whoever's it is; both clients read everything.
+    ASSERT_FALSE(running.empty());
+    const std::string job_id = running.front();
+    running.pop_front();
+    const int64_t job = std::stoll(job_id.substr(4, job_id.rfind('/') - 4));
+    Complete(*s, 1, job_id, JobOutput(job, kTen));
+    Drain(*s, a);
+    Drain(*s, b);
+    assigned = w->Assigned();
+    for (; seen < assigned.size(); ++seen) {
+      running.push_back(assigned[seen]);
+      ++started[assigned[seen].substr(0, 3)];
+    }
+  }
+  // 40 freed slots, handed out in turn: 20 each (within one).
+  EXPECT_NEAR(started["r-1"], 20, 1);
+  EXPECT_NEAR(started["r-2"], 20, 1);
 }
 
 TEST_F(JobSchedulerTest, FailsWithAbortedNamingTheJobAfterMaxAttempts) {
