@@ -102,6 +102,20 @@ absl::Status CheckOptions(const CoordinatorOptions& o) {
     return absl::InvalidArgumentError(
         absl::StrCat("heartbeat_ms must be >= 1, got ", o.heartbeat_ms));
   }
+  if (o.job_lease_seconds < 1 || o.job_lease_seconds > 86400 ||
+      o.job_lease_seconds * 1000 < 3 * o.heartbeat_ms) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("job_lease_seconds must be in [1, 86400] and at least 3 heartbeat intervals (",
+                     o.heartbeat_ms, " ms each), got ", o.job_lease_seconds));
+  }
+  constexpr int64_t kMaxBufferMb = int64_t{1} << 20;
+  for (const auto& [value, field] :
+       {std::pair{o.request_buffer_mb, "request_buffer_mb"}, std::pair{o.buffer_mb, "buffer_mb"}}) {
+    if (value < 1 || value > kMaxBufferMb) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, " must be in [1, ", kMaxBufferMb, "] MiB, got ", value));
+    }
+  }
   return absl::OkStatus();
 }
 
@@ -168,18 +182,11 @@ absl::StatusOr<std::unique_ptr<Coordinator>> Coordinator::Start(const Coordinato
         options.model_repo, options.model_repo);
   }
 
-  constexpr int64_t kMaxBufferMb = int64_t{1} << 20;
-  for (const auto& [value, field] : {std::pair{options.request_buffer_mb, "request_buffer_mb"},
-                                     std::pair{options.buffer_mb, "buffer_mb"}}) {
-    if (value < 1 || value > kMaxBufferMb) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, " must be in [1, ", kMaxBufferMb, "] MiB, got ", value));
-    }
-  }
   JobSchedulerOptions scheduler_options;
   scheduler_options.request_buffer_bytes = options.request_buffer_mb << 20;
   scheduler_options.total_buffer_bytes = options.buffer_mb << 20;
   scheduler_options.max_attempts = options.max_attempts;
+  scheduler_options.job_lease = absl::Seconds(options.job_lease_seconds);
   scheduler_options.max_active_requests = options.max_requests;
   scheduler_options.no_worker_timeout = options.no_worker_timeout;
   scheduler_options.metrics = &d->metrics;

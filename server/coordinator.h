@@ -44,6 +44,7 @@ struct CoordinatorOptions {
   int64_t request_buffer_mb = 64;  // job output held or reserved per request (MiB; 1..2^20)
   int64_t buffer_mb = 512;         // ... for all requests (MiB; 1..2^20; JobScheduler)
   int max_attempts = 3;            // attempts per job before ABORTED
+  int64_t job_lease_seconds = 60;  // a job without progress this long is re-run elsewhere
   int64_t heartbeat_ms = 1000;     // worker heartbeat interval; 3 missed: dropped
   absl::Duration register_timeout = absl::Seconds(10);   // a Connect stream must register by then
   absl::Duration no_worker_timeout = absl::Seconds(10);  // unfinished requests then UNAVAILABLE

@@ -102,6 +102,11 @@ int main(int argc, char** argv) {
                  "Attempts per job before the request fails with ABORTED")
       ->capture_default_str()
       ->check(kAtLeastOne);
+  app.add_option("--job-lease-seconds", options.job_lease_seconds,
+                 "A job whose progress (reported in worker heartbeats) stalls this long is "
+                 "cancelled and re-run on another worker")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{1}, int64_t{86400}));
   app.add_option("--heartbeat-ms", options.heartbeat_ms,
                  "Worker heartbeat interval; workers silent for 3 intervals are dropped")
       ->capture_default_str()

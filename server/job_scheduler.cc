@@ -125,6 +125,10 @@ absl::StatusOr<std::unique_ptr<JobScheduler>> JobScheduler::Create(JobSchedulerO
     return absl::InvalidArgumentError(
         absl::StrCat("max_barren_jobs must be >= 1, got ", options.max_barren_jobs));
   }
+  if (options.job_lease <= absl::ZeroDuration()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("job_lease must be > 0, got ", absl::FormatDuration(options.job_lease)));
+  }
   if (!options.clock) return absl::InvalidArgumentError("clock must be set");
   return std::unique_ptr<JobScheduler>(new JobScheduler(std::move(options)));
 }
@@ -478,6 +482,8 @@ void JobScheduler::StartAttempt(Request& r, Job& job, WorkerSession session, Wor
   job.attempt_id = absl::StrCat(r.id, "/", job.index, "/", job.attempts);
   job.state = JobState::kRunning;
   job.worker = session;
+  job.progressed = options_.clock();
+  job.progress = 0;
   job.result = TransitionBatch::Empty(r.spec.obs_dim, r.spec.action_dim);
   attempts_[job.attempt_id] = {request_seq_.at(r.id), job.index, session};
   worker.running.insert(job.attempt_id);
@@ -581,56 +587,63 @@ void JobScheduler::OnResult(WorkerSession session, const v1::JobResultChunk& chu
   {
     absl::MutexLock lock(&mu_);
     Request* r = nullptr;
-    Job* job = LiveAttempt(session, chunk.job_id(), &r);
-    if (job == nullptr) return;
-    const int64_t rows_before = job->result.size();
-    absl::Status status =
-        chunk.has_batch() ? AppendWireBatch(chunk.batch(), 0, &job->result) : absl::OkStatus();
-    const int64_t max_records =
-        r->spec.options.states_per_job() * r->spec.options.noises_per_state();
-    if (status.ok() && job->result.size() > r->spec.max_transitions_per_job()) {
-      status = absl::InvalidArgumentError(absl::StrCat("result has ", job->result.size(),
-                                                       " transitions, a job yields at most ",
-                                                       r->spec.max_transitions_per_job()));
-    } else if (status.ok() && static_cast<int64_t>(job->result.trajectories.size()) > max_records) {
-      status = absl::InvalidArgumentError(
-          absl::StrCat("result has ", job->result.trajectories.size(),
-                       " trajectory records, a job has at most ", max_records));
-    }
-    if (status.ok()) status = CheckValues(job->result, rows_before);
-    if (status.ok() && chunk.last()) status = CheckTrajectories(job->result);
-    if (!status.ok()) {
-      EndAttempt(chunk.job_id());
-      if (options_.metrics != nullptr) options_.metrics->JobEnded(JobOutcome::kFailed);
-      job->avoid = session;
-      const std::string why = absl::StrCat("malformed result: ", status.message());
-      Worker& worker = workers_.at(session);
-      spdlog::warn("worker {}: {}; disconnecting it", worker.name, why);
-      fx.closes.emplace_back(worker.channel,
-                             absl::InvalidArgumentError(absl::StrCat("disconnected: ", why)));
-      Retry(*r, *job, absl::InvalidArgumentError(why), fx);
+    if (Job* job = LiveAttempt(session, chunk.job_id(), &r); job != nullptr) {
+      AcceptChunk(session, *r, *job, chunk, fx);
     } else if (chunk.last()) {
-      EndAttempt(chunk.job_id());
-      job->state = JobState::kDone;
-      --r->unfinished_jobs;
-      r->done_rows += job->result.size();
-      const int64_t bytes = BatchBytes(job->result);
-      Reserve(*r, bytes - job->reserved);
-      job->reserved = bytes;
-      job->sampler_steps = chunk.sampler_steps();
-      ++r->jobs_done;
-      r->yield_done += job->result.size();
-      if (options_.metrics != nullptr) {
-        options_.metrics->JobEnded(JobOutcome::kCompleted);
-        options_.metrics->SamplerSteps(chunk.sampler_steps());
-      }
-      spdlog::debug("request {} job {}: attempt {} done, {} transitions in {:.3f} s", r->id,
-                    job->index, chunk.job_id(), job->result.size(), chunk.seconds());
-      Advance(*r, fx);
+      ForgetAbandoned(session, chunk.job_id());
     }
     AssignJobs(fx);
   }
   fx.Run();
+}
+
+void JobScheduler::AcceptChunk(WorkerSession session, Request& r, Job& job,
+                               const v1::JobResultChunk& chunk, Effects& fx) {
+  job.progressed = options_.clock();
+  const int64_t rows_before = job.result.size();
+  absl::Status status =
+      chunk.has_batch() ? AppendWireBatch(chunk.batch(), 0, &job.result) : absl::OkStatus();
+  const int64_t max_records = r.spec.options.states_per_job() * r.spec.options.noises_per_state();
+  if (status.ok() && job.result.size() > r.spec.max_transitions_per_job()) {
+    status = absl::InvalidArgumentError(absl::StrCat("result has ", job.result.size(),
+                                                     " transitions, a job yields at most ",
+                                                     r.spec.max_transitions_per_job()));
+  } else if (status.ok() && static_cast<int64_t>(job.result.trajectories.size()) > max_records) {
+    status = absl::InvalidArgumentError(absl::StrCat("result has ", job.result.trajectories.size(),
+                                                     " trajectory records, a job has at most ",
+                                                     max_records));
+  }
+  if (status.ok()) status = CheckValues(job.result, rows_before);
+  if (status.ok() && chunk.last()) status = CheckTrajectories(job.result);
+  if (!status.ok()) {
+    EndAttempt(chunk.job_id());
+    if (options_.metrics != nullptr) options_.metrics->JobEnded(JobOutcome::kFailed);
+    job.avoid = session;
+    const std::string why = absl::StrCat("malformed result: ", status.message());
+    Worker& worker = workers_.at(session);
+    spdlog::warn("worker {}: {}; disconnecting it", worker.name, why);
+    fx.closes.emplace_back(worker.channel,
+                           absl::InvalidArgumentError(absl::StrCat("disconnected: ", why)));
+    Retry(r, job, absl::InvalidArgumentError(why), fx);
+  } else if (chunk.last()) {
+    EndAttempt(chunk.job_id());
+    job.state = JobState::kDone;
+    --r.unfinished_jobs;
+    r.done_rows += job.result.size();
+    const int64_t bytes = BatchBytes(job.result);
+    Reserve(r, bytes - job.reserved);
+    job.reserved = bytes;
+    job.sampler_steps = chunk.sampler_steps();
+    ++r.jobs_done;
+    r.yield_done += job.result.size();
+    if (options_.metrics != nullptr) {
+      options_.metrics->JobEnded(JobOutcome::kCompleted);
+      options_.metrics->SamplerSteps(chunk.sampler_steps());
+    }
+    spdlog::debug("request {} job {}: attempt {} done, {} transitions in {:.3f} s", r.id, job.index,
+                  chunk.job_id(), job.result.size(), chunk.seconds());
+    Advance(r, fx);
+  }
 }
 
 void JobScheduler::OnFailure(WorkerSession session, const v1::JobFailure& failure) {
@@ -638,26 +651,67 @@ void JobScheduler::OnFailure(WorkerSession session, const v1::JobFailure& failur
   {
     absl::MutexLock lock(&mu_);
     Request* r = nullptr;
-    Job* job = LiveAttempt(session, failure.job_id(), &r);
-    if (job == nullptr) return;
-    EndAttempt(failure.job_id());
-    if (options_.metrics != nullptr) options_.metrics->JobEnded(JobOutcome::kFailed);
-    const absl::Status status(WorkerCode(failure.code()), failure.message());
-    // CANCELLED for an attempt that is still current: the coordinator did not ask for it (its
-    // own cancels end the attempt first), so the worker dropped the job, e.g. while stopping.
-    if (failure.retryable() || absl::IsCancelled(status)) {
-      job->avoid = session;
-      Retry(*r, *job, status, fx);
+    if (Job* job = LiveAttempt(session, failure.job_id(), &r); job != nullptr) {
+      FailAttempt(session, *r, *job, failure, fx);
     } else {
-      Fail(*r,
-           absl::Status(status.code(), absl::StrCat("job ", job->index, " of request ", r->id,
-                                                    " failed on worker ", workers_.at(session).name,
-                                                    ": ", failure.message())),
-           fx);
+      ForgetAbandoned(session, failure.job_id());
     }
     AssignJobs(fx);
   }
   fx.Run();
+}
+
+void JobScheduler::FailAttempt(WorkerSession session, Request& r, Job& job,
+                               const v1::JobFailure& failure, Effects& fx) {
+  EndAttempt(failure.job_id());
+  if (options_.metrics != nullptr) options_.metrics->JobEnded(JobOutcome::kFailed);
+  const absl::Status status(WorkerCode(failure.code()), failure.message());
+  // CANCELLED for an attempt that is still current: the coordinator did not ask for it (its
+  // own cancels end the attempt first), so the worker dropped the job, e.g. while stopping.
+  if (failure.retryable() || absl::IsCancelled(status)) {
+    job.avoid = session;
+    Retry(r, job, status, fx);
+  } else {
+    Fail(r,
+         absl::Status(status.code(),
+                      absl::StrCat("job ", job.index, " of request ", r.id, " failed on worker ",
+                                   workers_.at(session).name, ": ", failure.message())),
+         fx);
+  }
+}
+
+void JobScheduler::OnHeartbeat(WorkerSession session, const v1::Heartbeat& heartbeat) {
+  Effects fx;
+  {
+    absl::MutexLock lock(&mu_);
+    const auto worker = workers_.find(session);
+    if (worker == workers_.end()) return;
+    std::set<std::string> listed;
+    for (const v1::JobProgress& p : heartbeat.jobs()) {
+      listed.insert(p.job_id());
+      const auto live = attempts_.find(p.job_id());
+      if (live == attempts_.end() || live->second.worker != session) continue;
+      Job& job = requests_.at(live->second.request_seq).jobs.at(live->second.job);
+      if (p.progress() > job.progress) {
+        job.progress = p.progress();
+        job.progressed = options_.clock();
+      }
+    }
+    // Abandoned attempts the worker no longer holds have ended there: their slots are free.
+    std::set<std::string>& abandoned = worker->second.abandoned;
+    const size_t before = abandoned.size();
+    for (auto it = abandoned.begin(); it != abandoned.end();) {
+      it = listed.count(*it) > 0 ? std::next(it) : abandoned.erase(it);
+    }
+    if (abandoned.size() == before) return;
+    AssignJobs(fx);
+  }
+  fx.Run();
+}
+
+void JobScheduler::ForgetAbandoned(WorkerSession session, const std::string& attempt_id) {
+  const auto worker = workers_.find(session);
+  if (worker != workers_.end()) worker->second.abandoned.erase(attempt_id);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -667,20 +721,50 @@ void JobScheduler::Tick() {
   Effects fx;
   {
     absl::MutexLock lock(&mu_);
-    if (!workers_.empty() || options_.clock() - no_workers_since_ < options_.no_worker_timeout) {
-      return;
-    }
-    for (auto& [seq, r] : requests_) {
-      if (r.state != RequestState::kActive) continue;
-      Fail(
-          r,
-          absl::UnavailableError(absl::StrCat(
-              "no worker has been connected for ", absl::FormatDuration(options_.no_worker_timeout),
-              "; ", r.delivered, " of ", r.spec.num_transitions, " transitions were delivered")),
-          fx);
+    ExpireLeases(fx);
+    if (workers_.empty() && options_.clock() - no_workers_since_ >= options_.no_worker_timeout) {
+      for (auto& [seq, r] : requests_) {
+        if (r.state != RequestState::kActive) continue;
+        Fail(r,
+             absl::UnavailableError(absl::StrCat("no worker has been connected for ",
+                                                 absl::FormatDuration(options_.no_worker_timeout),
+                                                 "; ", r.delivered, " of ", r.spec.num_transitions,
+                                                 " transitions were delivered")),
+             fx);
+      }
     }
   }
   fx.Run();
+}
+
+void JobScheduler::ExpireLeases(Effects& fx) {
+  const absl::Time now = options_.clock();
+  std::vector<std::string> expired;
+  for (const auto& [id, ref] : attempts_) {
+    const Job& job = requests_.at(ref.request_seq).jobs.at(ref.job);
+    if (now - job.progressed >= options_.job_lease) expired.push_back(id);
+  }
+  for (const std::string& id : expired) {
+    const auto live = attempts_.find(id);
+    if (live == attempts_.end()) continue;  // its request failed on an earlier expiry
+    const AttemptRef ref = live->second;
+    Request& r = requests_.at(ref.request_seq);
+    Job& job = r.jobs.at(ref.job);
+    Worker& worker = workers_.at(ref.worker);
+    v1::CoordinatorMessage message;
+    message.mutable_cancel()->set_job_id(id);
+    fx.sends.emplace_back(worker.channel, std::move(message));
+    EndAttempt(id);
+    worker.abandoned.insert(id);  // its slot stays busy until the worker lets go of it
+    if (options_.metrics != nullptr) options_.metrics->JobEnded(JobOutcome::kExpired);
+    job.avoid = ref.worker;
+    Retry(r, job,
+          absl::DeadlineExceededError(absl::StrCat("no progress for ",
+                                                   absl::FormatDuration(options_.job_lease),
+                                                   " on worker ", worker.name)),
+          fx);
+  }
+  if (!expired.empty()) AssignJobs(fx);
 }
 
 void JobScheduler::Shutdown(const absl::Status& status) {
@@ -701,6 +785,9 @@ JobScheduler::Stats JobScheduler::GetStats() const {
   stats.requests = static_cast<int64_t>(requests_.size());
   stats.workers = static_cast<int64_t>(workers_.size());
   stats.buffered_bytes = reserved_bytes_;
+  for (const auto& [session, worker] : workers_) {
+    stats.abandoned_jobs += static_cast<int64_t>(worker.abandoned.size());
+  }
   for (const auto& [seq, r] : requests_) {
     for (const auto& [index, job] : r.jobs) {
       stats.queued_jobs += job.state == JobState::kQueued;

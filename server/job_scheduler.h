@@ -27,7 +27,13 @@
 //     JobFailure fails the request with the worker's code and message (CANCELLED excepted: the
 //     coordinator did not cancel that attempt, so it is retried).
 //   - Messages for an attempt that is no longer current (cancelled, superseded, its worker
-//     dropped) are ignored.
+//     dropped, its lease expired) are ignored.
+//   - Job leases: an attempt makes progress when its heartbeat progress count grows (see
+//     OnHeartbeat) or a result chunk arrives. One without progress for `job_lease` (checked by
+//     Tick()) is cancelled on its worker and re-queued, preferably elsewhere, even though its
+//     worker still heartbeats (a hung job thread). Its slot stays counted as busy — the thread
+//     may really be stuck — until the worker stops listing the attempt in its heartbeats or
+//     sends its (ignored) final message.
 //   - A malformed result — arrays that disagree, more than K·n·L transitions or K·n trajectory
 //     records, a NaN or infinite value, a terminal or timeout flag other than 0/1, trajectories
 //     that do not tile the transitions — re-queues the job on another worker and disconnects the
@@ -138,6 +144,7 @@ struct JobSchedulerOptions {
   int64_t max_active_requests = 64;                  // more at once: RESOURCE_EXHAUSTED (>= 1)
   int64_t max_barren_jobs = 100;  // consecutive empty jobs before FAILED_PRECONDITION (>= 1)
   absl::Duration no_worker_timeout = absl::Seconds(10);  // see Tick()
+  absl::Duration job_lease = absl::Seconds(60);          // see the top; > 0
   std::function<absl::Time()> clock = [] { return absl::Now(); };
   CoordinatorMetrics* metrics = nullptr;  // optional; not owned, must outlive the scheduler
   std::string request_id_prefix;          // default: random hex, so ids differ across restarts
@@ -169,8 +176,10 @@ class JobScheduler {
   void RemoveWorker(WorkerSession session, const std::string& reason);
   void OnResult(WorkerSession session, const v1::JobResultChunk& chunk);
   void OnFailure(WorkerSession session, const v1::JobFailure& failure);
+  // The jobs the worker holds and their progress counts (v1::Heartbeat.jobs).
+  void OnHeartbeat(WorkerSession session, const v1::Heartbeat& heartbeat);
 
-  // Periodic housekeeping (the no-worker timeout); call every few hundred ms.
+  // Periodic housekeeping (job leases, the no-worker timeout); call every few hundred ms.
   void Tick();
   // Fails every request with `status` and refuses new ones with it.
   void Shutdown(const absl::Status& status);
@@ -181,6 +190,7 @@ class JobScheduler {
     int64_t queued_jobs = 0;     // created, waiting for a slot
     int64_t running_jobs = 0;    // assigned to a worker
     int64_t buffered_bytes = 0;  // reserved by all requests (see above)
+    int64_t abandoned_jobs = 0;  // expired attempts still holding their workers' slots
   };
   Stats GetStats() const;
 
@@ -195,7 +205,9 @@ class JobScheduler {
     std::optional<WorkerSession> avoid;  // the worker of the last failed attempt
     TransitionBatch result;              // partial while kRunning, complete when kDone
     int64_t sampler_steps = 0;
-    int64_t reserved = 0;  // bytes: JobBytesBound until done, then the result's size
+    int64_t reserved = 0;   // bytes: JobBytesBound until done, then the result's size
+    absl::Time progressed;  // kRunning: when the attempt last made progress
+    int64_t progress = 0;   // kRunning: its last heartbeat progress count
   };
   enum class RequestState { kActive, kComplete, kFailed };
   struct Request {
@@ -228,8 +240,11 @@ class JobScheduler {
     std::string name;
     int slots = 0;
     std::shared_ptr<WorkerChannel> channel;
-    std::set<std::string> running;  // attempt ids
-    int free_slots() const { return slots - static_cast<int>(running.size()); }
+    std::set<std::string> running;    // attempt ids
+    std::set<std::string> abandoned;  // expired attempts it may still be running
+    int free_slots() const {
+      return slots - static_cast<int>(running.size()) - static_cast<int>(abandoned.size());
+    }
   };
   struct AttemptRef {
     uint64_t request_seq = 0;
@@ -269,6 +284,15 @@ class JobScheduler {
   // Changes `r`'s reservation by `delta` bytes (and the total).
   void Reserve(Request& r, int64_t delta) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void PublishQueueDepth() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // An abandoned attempt of `session` ended on the worker: its slot is free again.
+  void ForgetAbandoned(WorkerSession session, const std::string& attempt_id)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void ExpireLeases(Effects& fx) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // A result chunk / failure of the live attempt `job` of `r`.
+  void AcceptChunk(WorkerSession session, Request& r, Job& job, const v1::JobResultChunk& chunk,
+                   Effects& fx) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void FailAttempt(WorkerSession session, Request& r, Job& job, const v1::JobFailure& failure,
+                   Effects& fx) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const JobSchedulerOptions options_;
   std::string request_id_prefix_;

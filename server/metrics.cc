@@ -43,6 +43,7 @@ struct CoordinatorMetrics::Impl {
   prometheus::Counter& jobs_failed = jobs.Add({{"status", "failed"}});
   prometheus::Counter& jobs_lost = jobs.Add({{"status", "lost"}});
   prometheus::Counter& jobs_cancelled = jobs.Add({{"status", "cancelled"}});
+  prometheus::Counter& jobs_expired = jobs.Add({{"status", "expired"}});
   prometheus::Counter& jobs_retried = prometheus::BuildCounter()
                                           .Name("rtdiff_jobs_retried_total")
                                           .Help(
@@ -144,6 +145,9 @@ void CoordinatorMetrics::JobEnded(JobOutcome outcome) {
       break;
     case JobOutcome::kCancelled:
       impl_->jobs_cancelled.Increment();
+      break;
+    case JobOutcome::kExpired:
+      impl_->jobs_expired.Increment();
       break;
   }
 }

@@ -35,7 +35,8 @@
 
 namespace rtdiff::server {
 
-enum class JobOutcome { kCompleted, kFailed, kLost, kCancelled };
+// kExpired: no progress for the job lease (re-run elsewhere).
+enum class JobOutcome { kCompleted, kFailed, kLost, kCancelled, kExpired };
 
 class CoordinatorMetrics {
  public:

@@ -122,6 +122,7 @@ class WorkerStreamReactor final
       }
       case v1::WorkerMessage::kHeartbeat:
         registry_->Heartbeat(session, in_.heartbeat());
+        scheduler_->OnHeartbeat(session, in_.heartbeat());
         break;
       case v1::WorkerMessage::kResult:
         registry_->Touch(session);

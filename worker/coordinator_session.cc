@@ -310,6 +310,11 @@ void CoordinatorSession::WriterLoop(Stream* stream, grpc::ClientContext* context
         v1::Heartbeat* heartbeat = message.mutable_heartbeat();
         heartbeat->set_sequence(++sequence);
         heartbeat->set_busy_slots(runner_->busy_slots());
+        for (const JobRunner::Progress& job : runner_->JobsProgress()) {
+          v1::JobProgress* p = heartbeat->add_jobs();
+          p->set_job_id(job.job_id);
+          p->set_progress(job.progress);
+        }
         next_heartbeat = now + absl::Milliseconds(heartbeat_interval_ms_);
       } else if (!outbox_.empty()) {
         message = std::move(outbox_.front());

@@ -3,7 +3,8 @@
 //
 // One session: open the stream, send RegisterWorker{worker_id, slots, threads, version,
 // protocol_version = 1}, wait for Registered (at most register_timeout_ms), then heartbeat every
-// Registered.heartbeat_interval_ms with the busy slot count, hand JobAssignments to the
+// Registered.heartbeat_interval_ms with the busy slot count and every held job's progress
+// (JobRunner::JobsProgress, for the coordinator's job leases), hand JobAssignments to the
 // JobRunner, pass CancelJob on to it, and stream each job's outcome back (JobResultChunks with
 // `last` on the final one, or one JobFailure; see worker/job_messages.h). A job cancelled by
 // CancelJob is answered with JobFailure{CANCELLED, retryable = false}, unless it had already

@@ -15,6 +15,8 @@ struct JobRunner::Job {
   JobSpec spec;
   JobDoneCallback done;
   std::atomic<bool> cancel{false};
+  std::atomic<bool> ready{false};      // the synthesizer is loaded
+  std::atomic<int64_t> steps_done{0};  // Heun steps
 };
 
 absl::Status SelectJobStates(const JobSpec& spec, FloatMatrix* states,
@@ -108,6 +110,16 @@ void JobRunner::CancelAll() {
   CompleteCancelled(queued);
 }
 
+std::vector<JobRunner::Progress> JobRunner::JobsProgress() const {
+  absl::MutexLock lock(&mu_);
+  std::vector<Progress> progress;
+  progress.reserve(jobs_.size());
+  for (const auto& [id, job] : jobs_) {
+    progress.push_back({id, (job->ready.load() ? 1 : 0) + job->steps_done.load()});
+  }
+  return progress;
+}
+
 bool JobRunner::WaitIdle(absl::Duration timeout) {
   absl::MutexLock lock(&mu_);
   return mu_.AwaitWithTimeout(absl::Condition(this, &JobRunner::Idle), timeout);
@@ -198,21 +210,23 @@ JobOutcome JobRunner::Execute(Job& job) {
     } else if (job.cancel.load()) {
       outcome.batch = cancelled();
     } else {
+      job.ready.store(true);
       const auto start = std::chrono::steady_clock::now();
       if (spec.initial_states.rows > 0) {
         FloatMatrix states;
         std::vector<uint8_t> terminal;
         absl::Status selected = SelectJobStates(spec, &states, &terminal);
         if (selected.ok()) {
-          outcome.batch =
-              (*synthesizer)
-                  ->RunJobFromStates(Synthesizer::JobSeed(spec.request_seed, spec.job_index),
-                                     spec.job_index, states, terminal, &job.cancel);
+          outcome.batch = (*synthesizer)
+                              ->RunJobFromStates(
+                                  Synthesizer::JobSeed(spec.request_seed, spec.job_index),
+                                  spec.job_index, states, terminal, &job.cancel, &job.steps_done);
         } else {
           outcome.batch = selected;
         }
       } else {
-        outcome.batch = (*synthesizer)->RunJob(spec.request_seed, spec.job_index, &job.cancel);
+        outcome.batch =
+            (*synthesizer)->RunJob(spec.request_seed, spec.job_index, &job.cancel, &job.steps_done);
       }
       outcome.seconds =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

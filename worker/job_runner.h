@@ -86,6 +86,14 @@ class JobRunner {
   bool WaitIdle(absl::Duration timeout);
   // Jobs running now.
   int busy_slots() const;
+  struct Progress {
+    std::string job_id;
+    // Grows while the job makes progress: 1 once its synthesizer (checkpoint) is ready, then +1
+    // per Heun step; 0 while queued or loading.
+    int64_t progress = 0;
+  };
+  // Every accepted job not yet completed (queued or running), in no particular order.
+  std::vector<Progress> JobsProgress() const;
   int slots() const { return options_.slots; }
 
   // Cancels every job and joins the pool. Later Submits fail. Idempotent.

@@ -67,7 +67,8 @@ uint64_t Synthesizer::JobSeed(uint64_t request_seed, int64_t job_index) {
 }
 
 absl::StatusOr<TransitionBatch> Synthesizer::RunJob(uint64_t request_seed, int64_t job_index,
-                                                    const std::atomic<bool>* cancel) const {
+                                                    const std::atomic<bool>* cancel,
+                                                    std::atomic<int64_t>* steps_done) const {
   const uint64_t job_seed = JobSeed(request_seed, job_index);
   const int64_t k = options_.states_per_job;
   const int64_t ds = model_->spec().layout.obs_dim;
@@ -81,12 +82,13 @@ absl::StatusOr<TransitionBatch> Synthesizer::RunJob(uint64_t request_seed, int64
       terminal[i] = pool_->terminal.empty() ? 0 : pool_->terminal[row];
     }
   }
-  return RunJobFromStates(job_seed, job_index, states, terminal, cancel);
+  return RunJobFromStates(job_seed, job_index, states, terminal, cancel, steps_done);
 }
 
 absl::StatusOr<TransitionBatch> Synthesizer::RunJobFromStates(
     uint64_t job_seed, int64_t job_index, const FloatMatrix& states,
-    const std::vector<uint8_t>& terminal, const std::atomic<bool>* cancel) const {
+    const std::vector<uint8_t>& terminal, const std::atomic<bool>* cancel,
+    std::atomic<int64_t>* steps_done) const {
   const WindowLayout& layout = model_->spec().layout;
   const int64_t ds = layout.obs_dim, da = layout.action_dim, width = layout.column_width();
   const int64_t k = states.rows, n = options_.noises_per_state, rows = k * n;
@@ -113,6 +115,9 @@ absl::StatusOr<TransitionBatch> Synthesizer::RunJobFromStates(
   // The churn noise of one state's n rows is spread apart every step, as its initial noise was.
   if (options_.noise_control) sample_options.noise_group = n;
   sample_options.cancel = cancel;
+  if (steps_done != nullptr) {
+    sample_options.on_step = [steps_done](int64_t done, int64_t) { steps_done->store(done); };
+  }
   RTDIFF_ASSIGN_OR_RETURN(FloatMatrix x, model_->Sample(conditions, sample_options));
 
   auto state_at = [&](int64_t r, int64_t column) { return x.row(r) + column * width; };

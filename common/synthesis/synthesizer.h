@@ -57,13 +57,16 @@ class Synthesizer {
   int64_t rows_per_job() const { return options_.states_per_job * options_.noises_per_state; }
 
   // Job `job_index` of a request with `request_seed`. CANCELLED when `cancel` became true.
-  [[nodiscard]] absl::StatusOr<TransitionBatch> RunJob(uint64_t request_seed, int64_t job_index,
-                                                       const std::atomic<bool>* cancel) const;
+  // `steps_done` (optional, not owned) is set to the Heun steps done after every step.
+  [[nodiscard]] absl::StatusOr<TransitionBatch> RunJob(
+      uint64_t request_seed, int64_t job_index, const std::atomic<bool>* cancel,
+      std::atomic<int64_t>* steps_done = nullptr) const;
   // A job from explicit initial states [K, obs_dim] with their terminal flags (for conditional
   // models; unconditional ones ignore states except for their count).
   [[nodiscard]] absl::StatusOr<TransitionBatch> RunJobFromStates(
       uint64_t job_seed, int64_t job_index, const FloatMatrix& states,
-      const std::vector<uint8_t>& terminal, const std::atomic<bool>* cancel) const;
+      const std::vector<uint8_t>& terminal, const std::atomic<bool>* cancel,
+      std::atomic<int64_t>* steps_done = nullptr) const;
 
   // Exactly `num_transitions` (> 0) transitions from jobs 0, 1, … of `request_seed`. Fails with
   // FAILED_PRECONDITION when 100 consecutive jobs yield nothing (every trajectory cut at once).

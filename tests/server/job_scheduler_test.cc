@@ -372,6 +372,79 @@ TEST_F(JobSchedulerTest, ConcurrentRequestsGetFreedSlotsInTurn) {
   EXPECT_NEAR(started["r-2"], 20, 1);
 }
 
+v1::Heartbeat Progress(const std::vector<std::pair<std::string, int64_t>>& jobs) {
+  v1::Heartbeat heartbeat;
+  for (const auto& [id, progress] : jobs) {
+    v1::JobProgress* p = heartbeat.add_jobs();
+    p->set_job_id(id);
+    p->set_progress(progress);
+  }
+  return heartbeat;
+}
+
+TEST_F(JobSchedulerTest, AJobWhoseProgressStallsForTheLeaseIsRerunElsewhereAndItsSlotHeld) {
+  JobSchedulerOptions options;
+  options.job_lease = absl::Seconds(60);
+  auto s = Make(options);
+  auto a = AddWorker(*s, 1, 1);
+  auto b = AddWorker(*s, 2, 1);
+  const std::string id = Add(*s, Spec(10));
+  ASSERT_EQ(a->Assigned(), std::vector<std::string>{"r-1/0/1"});
+  // Growing progress keeps the lease, whatever the total time.
+  for (int64_t step = 1; step <= 3; ++step) {
+    now_ += absl::Seconds(40);
+    s->OnHeartbeat(1, Progress({{"r-1/0/1", step}}));
+    s->Tick();
+  }
+  EXPECT_TRUE(a->Cancelled().empty());
+  EXPECT_TRUE(b->Assigned().empty());
+  // The worker still heartbeats, but the job's count stops growing (a hung job thread).
+  now_ += absl::Seconds(30);
+  s->OnHeartbeat(1, Progress({{"r-1/0/1", 3}}));
+  s->Tick();
+  EXPECT_TRUE(b->Assigned().empty());
+  now_ += absl::Seconds(30);
+  s->OnHeartbeat(1, Progress({{"r-1/0/1", 3}}));
+  s->Tick();
+  EXPECT_EQ(a->Cancelled(), std::vector<std::string>{"r-1/0/1"});
+  ASSERT_EQ(b->Assigned(), std::vector<std::string>{"r-1/0/2"});
+  EXPECT_EQ(s->GetStats().abandoned_jobs, 1);
+  // The stuck attempt finishes after all: its result is dropped, the re-run's is delivered.
+  Complete(*s, 1, "r-1/0/1", JobOutput(0, kTen, /*salt=*/0.5f));
+  EXPECT_EQ(s->GetStats().abandoned_jobs, 0);  // its final message freed the slot
+  Complete(*s, 2, "r-1/0/2", JobOutput(0, kTen));
+  Drained d = Drain(*s, id);
+  ASSERT_EQ(d.batches.size(), 1u);
+  EXPECT_EQ(d.batches[0].batch.observations.data, JobOutput(0, kTen).observations.data);
+  ASSERT_TRUE(d.summary.has_value());
+  EXPECT_EQ(d.summary->jobs_retried(), 1);
+}
+
+TEST_F(JobSchedulerTest, AnAbandonedAttemptHoldsItsSlotUntilTheWorkerStopsListingIt) {
+  JobSchedulerOptions options;
+  options.job_lease = absl::Seconds(10);
+  auto s = Make(options);
+  auto a = AddWorker(*s, 1, 1);
+  Add(*s, Spec(10));
+  ASSERT_EQ(a->Assigned(), std::vector<std::string>{"r-1/0/1"});
+  now_ += absl::Seconds(11);
+  s->Tick();
+  EXPECT_EQ(a->Cancelled(), std::vector<std::string>{"r-1/0/1"});
+  EXPECT_EQ(a->Assigned().size(), 1u);  // the re-run waits: the only slot may be stuck
+  EXPECT_EQ(s->GetStats().queued_jobs, 1);
+  s->OnHeartbeat(1, Progress({{"r-1/0/1", 0}}));  // still held by the worker
+  EXPECT_EQ(a->Assigned().size(), 1u);
+  s->OnHeartbeat(1, Progress({}));  // let go (the cancel reached it)
+  ASSERT_EQ(a->Assigned().size(), 2u);
+  EXPECT_EQ(a->LastJob().job_id(), "r-1/0/2");
+  // A result chunk is progress too.
+  now_ += absl::Seconds(8);
+  s->OnResult(1, Chunks("r-1/0/2", JobOutput(0, kTen))[0]);
+  now_ += absl::Seconds(8);
+  s->Tick();
+  EXPECT_EQ(a->Cancelled().size(), 1u);
+}
+
 TEST_F(JobSchedulerTest, FailsWithAbortedNamingTheJobAfterMaxAttempts) {
   JobSchedulerOptions options;
   options.max_attempts = 2;

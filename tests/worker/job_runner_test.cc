@@ -7,6 +7,7 @@
 #include <chrono>
 #include <filesystem>
 #include <map>
+#include <optional>
 #include <thread>
 
 #include "tests/worker/fake_coordinator.h"
@@ -250,6 +251,42 @@ TEST_F(JobRunnerTest, JobCancelledBeforeItStartsCompletesAtOnce) {
   EXPECT_TRUE(runner->WaitIdle(absl::Seconds(30)));
   EXPECT_EQ(outcomes.Wait("blocker", absl::Seconds(1))->batch.status().code(),
             absl::StatusCode::kCancelled);
+}
+
+TEST_F(JobRunnerTest, ProgressListsHeldJobsAndGrowsWithEveryStep) {
+  auto runner = MakeRunner(1);
+  Outcomes outcomes;
+  JobSpec running = Spec("running", 0);
+  running.options.sampling_steps = 5000000;
+  ASSERT_TRUE(runner->Submit(running, outcomes.Callback()).ok());
+  ASSERT_TRUE(BecomesBusy(*runner)) << "no job started within 10 s";
+  ASSERT_TRUE(runner->Submit(Spec("queued", 1), outcomes.Callback()).ok());
+  auto progress_of = [&](const std::string& id) -> std::optional<int64_t> {
+    for (const JobRunner::Progress& p : runner->JobsProgress()) {
+      if (p.job_id == id) return p.progress;
+    }
+    return std::nullopt;
+  };
+  EXPECT_EQ(progress_of("queued"), 0);
+  // The running job's count passes 1 (loaded) and keeps growing with its Heun steps (bounded
+  // wait: 20 s each).
+  auto wait_above = [&](int64_t value) {
+    std::optional<int64_t> p = progress_of("running");
+    for (int i = 0; i < 2000 && p.has_value() && *p <= value; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      p = progress_of("running");
+    }
+    return p;
+  };
+  const std::optional<int64_t> stepping = wait_above(1);
+  ASSERT_TRUE(stepping.has_value());
+  ASSERT_GT(*stepping, 1);
+  const std::optional<int64_t> later = wait_above(*stepping);
+  ASSERT_TRUE(later.has_value());
+  EXPECT_GT(*later, *stepping);
+  runner->CancelAll();
+  ASSERT_TRUE(runner->WaitIdle(absl::Seconds(30)));
+  EXPECT_TRUE(runner->JobsProgress().empty());  // completed jobs are not listed
 }
 
 TEST_F(JobRunnerTest, DuplicateJobIdIsRefusedWhileTheFirstRuns) {
