@@ -91,11 +91,12 @@ reap() {
   status[$1]=$rc
 }
 
-# Sends SIGTERM to the given indices of pids, waits up to 15 s for them, then SIGKILLs the rest.
+# Sends signal $1 to the given indices of pids, waits up to 15 s for them, then SIGKILLs the rest.
 stop_indices() {
-  local i deadline=$((SECONDS + 15)) alive
+  local signal="$1" i deadline=$((SECONDS + 15)) alive
+  shift
   for i in "$@"; do
-    if [ -z "${status[$i]}" ]; then kill -TERM "${pids[$i]}" 2> /dev/null || true; fi
+    if [ -z "${status[$i]}" ]; then kill "-$signal" "${pids[$i]}" 2> /dev/null || true; fi
   done
   while :; do
     alive=0
@@ -121,6 +122,8 @@ stop_indices() {
 }
 
 # Stops the workers first (they leave the coordinator cleanly), then the coordinator. Runs once.
+# Workers get SIGINT, which stops them at once: SIGTERM would drain them (finish their running
+# jobs, up to --drain-seconds), pointless when the coordinator is going away too.
 cleanup() {
   [ "$cleaned_up" -eq 1 ] && return 0
   cleaned_up=1
@@ -131,8 +134,8 @@ cleanup() {
   for i in "${!pids[@]}"; do
     [ "$i" -gt 0 ] && worker_indices+=("$i")
   done
-  [ "${#worker_indices[@]}" -gt 0 ] && stop_indices "${worker_indices[@]}"
-  stop_indices 0
+  [ "${#worker_indices[@]}" -gt 0 ] && stop_indices INT "${worker_indices[@]}"
+  stop_indices TERM 0
   rm -f "$RUN_DIR/address"
   log "stopped; logs in $RUN_DIR"
 }

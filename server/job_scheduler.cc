@@ -479,7 +479,8 @@ void JobScheduler::StartAttempt(Request& r, Job& job, WorkerSession session, Wor
                                 Effects& fx) {
   --r.queued_jobs;
   ++job.attempts;
-  job.attempt_id = absl::StrCat(r.id, "/", job.index, "/", job.attempts);
+  ++job.attempts_started;
+  job.attempt_id = absl::StrCat(r.id, "/", job.index, "/", job.attempts_started);
   job.state = JobState::kRunning;
   job.worker = session;
   job.progressed = options_.clock();
@@ -664,8 +665,19 @@ void JobScheduler::OnFailure(WorkerSession session, const v1::JobFailure& failur
 void JobScheduler::FailAttempt(WorkerSession session, Request& r, Job& job,
                                const v1::JobFailure& failure, Effects& fx) {
   EndAttempt(failure.job_id());
-  if (options_.metrics != nullptr) options_.metrics->JobEnded(JobOutcome::kFailed);
   const absl::Status status(WorkerCode(failure.code()), failure.message());
+  if (workers_.at(session).draining && (failure.retryable() || absl::IsCancelled(status))) {
+    // Handed back by a worker shutting down: not the job's fault, not a failed attempt.
+    if (options_.metrics != nullptr) options_.metrics->JobEnded(JobOutcome::kLost);
+    --job.attempts;
+    job.avoid = session;
+    Retry(r, job,
+          absl::UnavailableError(
+              absl::StrCat("handed back by draining worker ", workers_.at(session).name)),
+          fx);
+    return;
+  }
+  if (options_.metrics != nullptr) options_.metrics->JobEnded(JobOutcome::kFailed);
   // CANCELLED for an attempt that is still current: the coordinator did not ask for it (its
   // own cancels end the attempt first), so the worker dropped the job, e.g. while stopping.
   if (failure.retryable() || absl::IsCancelled(status)) {
@@ -707,6 +719,15 @@ void JobScheduler::OnHeartbeat(WorkerSession session, const v1::Heartbeat& heart
     AssignJobs(fx);
   }
   fx.Run();
+}
+
+void JobScheduler::DrainWorker(WorkerSession session) {
+  absl::MutexLock lock(&mu_);
+  const auto worker = workers_.find(session);
+  if (worker == workers_.end() || worker->second.draining) return;
+  worker->second.draining = true;
+  spdlog::info("worker {}: draining; {} jobs running there", worker->second.name,
+               worker->second.running.size());
 }
 
 void JobScheduler::ForgetAbandoned(WorkerSession session, const std::string& attempt_id) {

@@ -176,6 +176,9 @@ class JobScheduler {
   void RemoveWorker(WorkerSession session, const std::string& reason);
   void OnResult(WorkerSession session, const v1::JobResultChunk& chunk);
   void OnFailure(WorkerSession session, const v1::JobFailure& failure);
+  // The worker is draining (v1::Draining): it gets no more jobs, and the jobs it hands back are
+  // re-queued without counting as failed attempts.
+  void DrainWorker(WorkerSession session);
   // The jobs the worker holds and their progress counts (v1::Heartbeat.jobs).
   void OnHeartbeat(WorkerSession session, const v1::Heartbeat& heartbeat);
 
@@ -199,7 +202,8 @@ class JobScheduler {
   struct Job {
     int64_t index = 0;
     JobState state = JobState::kQueued;
-    int attempts = 0;
+    int attempts = 0;                    // counted against max_attempts (hand-backs are not)
+    int attempts_started = 0;            // numbers the attempt ids, so they are never reused
     std::string attempt_id;              // of the current (or last) attempt
     WorkerSession worker = 0;            // kRunning: where
     std::optional<WorkerSession> avoid;  // the worker of the last failed attempt
@@ -242,7 +246,9 @@ class JobScheduler {
     std::shared_ptr<WorkerChannel> channel;
     std::set<std::string> running;    // attempt ids
     std::set<std::string> abandoned;  // expired attempts it may still be running
+    bool draining = false;            // takes no more jobs
     int free_slots() const {
+      if (draining) return 0;
       return slots - static_cast<int>(running.size()) - static_cast<int>(abandoned.size());
     }
   };

@@ -132,6 +132,10 @@ class WorkerStreamReactor final
         registry_->Touch(session);
         scheduler_->OnFailure(session, in_.failure());
         break;
+      case v1::WorkerMessage::kDraining:
+        registry_->Touch(session);
+        scheduler_->DrainWorker(session);
+        break;
       case v1::WorkerMessage::KIND_NOT_SET:
         break;  // from a newer worker: ignored
     }

@@ -23,6 +23,7 @@ class CoordinatorSession::Stream {
       : rw_(std::move(rw)) {}
   bool Write(const v1::WorkerMessage& message) { return rw_->Write(message); }
   bool Read(v1::CoordinatorMessage* message) { return rw_->Read(message); }
+  bool WritesDone() { return rw_->WritesDone(); }
   grpc::Status Finish() { return rw_->Finish(); }
 
  private:
@@ -82,6 +83,39 @@ CoordinatorSession::~CoordinatorSession() {
   runner_->Shutdown();
 }
 
+void CoordinatorSession::Drain(absl::Duration grace) {
+  {
+    absl::MutexLock lock(&mu_);
+    if (stopping_ || draining_) return;
+    draining_ = true;
+    if (!session_open_ || !registered_) {  // no session holds jobs: just stop
+      stopping_ = true;
+      if (context_ != nullptr) context_->TryCancel();
+      return;
+    }
+    outbox_.emplace_back().mutable_draining();
+  }
+  const int handed_back = runner_->CancelQueued();
+  spdlog::info("draining: {} queued jobs handed back, {} running; waiting up to {}", handed_back,
+               runner_->busy_slots(), absl::FormatDuration(grace));
+  if (!runner_->WaitIdle(grace)) {
+    spdlog::warn("draining: jobs still running after {}; handing them back",
+                 absl::FormatDuration(grace));
+    runner_->CancelAll();
+    if (!runner_->WaitIdle(absl::Seconds(10))) spdlog::warn("draining: jobs did not stop");
+  }
+  // Every outcome is in the outbox now; the writer half-closes once it has sent them, and the
+  // coordinator then ends the stream.
+  absl::MutexLock lock(&mu_);
+  finishing_ = true;
+  auto ended = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return !session_open_; };
+  if (!mu_.AwaitWithTimeout(absl::Condition(&ended), absl::Seconds(10))) {
+    spdlog::warn("draining: the coordinator did not end the stream; cancelling it");
+  }
+  stopping_ = true;
+  if (context_ != nullptr) context_->TryCancel();
+}
+
 void CoordinatorSession::Stop() {
   absl::MutexLock lock(&mu_);
   stopping_ = true;
@@ -109,7 +143,7 @@ void CoordinatorSession::Run() {
     const SessionEnd end = RunSession();
     {
       absl::MutexLock lock(&mu_);
-      if (stopping_) break;
+      if (stopping_ || draining_) break;
     }
     if (end.registered) {
       backoff_ms = options_.initial_backoff_ms;
@@ -145,6 +179,7 @@ CoordinatorSession::SessionEnd CoordinatorSession::RunSession() {
     if (stopping_) return {false, absl::CancelledError("stopping")};
     generation = ++generation_;
     session_open_ = true;
+    writes_done_ = false;
     registered_ = false;
     outbox_.clear();
     context_ = &context;
@@ -242,6 +277,15 @@ void CoordinatorSession::HandleAssignment(const v1::JobAssignment& assignment,
     outcome.batch = status;
     Enqueue(generation, JobOutcomeMessages(assignment.job_id(), outcome));
   };
+  bool draining;
+  {
+    absl::MutexLock lock(&mu_);
+    draining = draining_;
+  }
+  if (draining) {  // assigned before the coordinator saw Draining
+    fail(absl::UnavailableError(absl::StrCat("worker ", options_.worker_id, " is draining")));
+    return;
+  }
   absl::StatusOr<JobSpec> spec = DecodeJobAssignment(assignment);
   if (!spec.ok()) {
     spdlog::warn("job {} (request {}): bad assignment: {}", assignment.job_id(),
@@ -290,7 +334,8 @@ void CoordinatorSession::WriterLoop(Stream* stream, grpc::ClientContext* context
       // Before Registered only the session's end or the registration deadline matter.
       auto ready = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
         return !SessionOpen(generation) ||
-               (registered_ && (!outbox_.empty() || next_heartbeat == absl::InfiniteFuture()));
+               (registered_ && (!outbox_.empty() || next_heartbeat == absl::InfiniteFuture() ||
+                                (finishing_ && !writes_done_)));
       };
       mu_.AwaitWithDeadline(absl::Condition(&ready),
                             registered_ ? next_heartbeat : register_deadline);
@@ -319,9 +364,16 @@ void CoordinatorSession::WriterLoop(Stream* stream, grpc::ClientContext* context
       } else if (!outbox_.empty()) {
         message = std::move(outbox_.front());
         outbox_.pop_front();
+      } else if (finishing_ && !writes_done_) {
+        writes_done_ = true;
       } else {
         continue;
       }
+    }
+    if (message.kind_case() == v1::WorkerMessage::KIND_NOT_SET) {  // drained: half-close
+      spdlog::info("draining: every result sent; closing the stream");
+      stream->WritesDone();
+      return;
     }
     if (!stream->Write(message)) {
       context->TryCancel();  // the stream is broken: end the reader too

@@ -85,6 +85,12 @@ class CoordinatorSession {
   void Run();
   // Makes Run() return soon. Idempotent.
   void Stop();
+  // A graceful end (SIGTERM): tells the coordinator this worker is draining, refuses new jobs
+  // (JobFailure UNAVAILABLE, retryable), hands back the jobs that have not started (CANCELLED),
+  // lets the running ones finish for up to `grace` and hands back what is still running then,
+  // flushes every result, half-closes the stream and makes Run() return without reconnecting.
+  // Blocks until then (at most grace + ~20 s). Call from any thread but the Run() thread.
+  void Drain(absl::Duration grace);
 
   JobRunner& runner() { return *runner_; }
   // Sessions that reached Registered so far.
@@ -115,6 +121,9 @@ class CoordinatorSession {
 
   mutable absl::Mutex mu_;
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
+  bool draining_ ABSL_GUARDED_BY(mu_) = false;   // Drain(): no new jobs, no reconnect
+  bool finishing_ ABSL_GUARDED_BY(mu_) = false;  // Drain(): half-close once the outbox is empty
+  bool writes_done_ ABSL_GUARDED_BY(mu_) = false;
   uint64_t generation_ ABSL_GUARDED_BY(mu_) = 0;  // the current session's
   bool session_open_ ABSL_GUARDED_BY(mu_) = false;
   bool registered_ ABSL_GUARDED_BY(mu_) = false;

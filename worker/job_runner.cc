@@ -120,6 +120,16 @@ std::vector<JobRunner::Progress> JobRunner::JobsProgress() const {
   return progress;
 }
 
+int JobRunner::CancelQueued() {
+  std::vector<std::shared_ptr<Job>> queued;
+  {
+    absl::MutexLock lock(&mu_);
+    queued = TakeQueued(nullptr);
+  }
+  CompleteCancelled(queued);
+  return static_cast<int>(queued.size());
+}
+
 bool JobRunner::WaitIdle(absl::Duration timeout) {
   absl::MutexLock lock(&mu_);
   return mu_.AwaitWithTimeout(absl::Condition(this, &JobRunner::Idle), timeout);

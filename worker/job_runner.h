@@ -82,6 +82,8 @@ class JobRunner {
   bool Cancel(const std::string& job_id);
   // Cancels every queued and running job.
   void CancelAll();
+  // Cancels the jobs that have not started (completed with CANCELLED at once); returns how many.
+  int CancelQueued();
   // Waits until no job is queued or running; false when `timeout` passed first.
   bool WaitIdle(absl::Duration timeout);
   // Jobs running now.

@@ -3,11 +3,14 @@
 //
 //   rtdiff-worker --coordinator HOST:PORT [--threads T] [--slots K] [--cache-dir DIR]
 //                 [--metrics-listen HOST:PORT] [--health-listen HOST:PORT] [--worker-id ID]
+//                 [--drain-seconds 30]
 //                 [--tls-cert FILE --tls-key FILE --tls-ca FILE | --insecure]
 //
 // Prints "rtdiff-worker <id> registered with HOST:PORT" on stdout each time it registers; logs go
-// to stderr (level from SPDLOG_LEVEL, e.g. SPDLOG_LEVEL=debug). SIGINT / SIGTERM stop it cleanly
-// (exit 0; a second signal exits at once). Exit 2 on a usage error, 1 on any other failure.
+// to stderr (level from SPDLOG_LEVEL, e.g. SPDLOG_LEVEL=debug). SIGTERM drains it (no new jobs,
+// running ones finished within --drain-seconds or handed back, results flushed; exit 0), SIGINT
+// stops it at once (its jobs re-run elsewhere; exit 0); a second signal exits at once. Exit 2 on a
+// usage error, 1 on any other failure.
 #include <fcntl.h>
 #include <signal.h>
 #include <spdlog/cfg/env.h>
@@ -89,6 +92,7 @@ int main(int argc, char** argv) {
   std::string coordinator, cache_dir = DefaultCacheDir(), metrics_listen, health_listen;
   std::string worker_id;
   int threads = 0, slots = 1;
+  int64_t drain_seconds = 30;
   app.add_option("--coordinator", coordinator, "Coordinator address HOST:PORT")->required();
   app.add_option("--threads", threads,
                  "Compute threads per job (0 = the number of cores); results depend on it")
@@ -96,6 +100,11 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--slots", slots, "Jobs run at once")
       ->check(CLI::Range(1, 256))
+      ->capture_default_str();
+  app.add_option("--drain-seconds", drain_seconds,
+                 "On SIGTERM: how long running jobs may take to finish before they are handed "
+                 "back to the coordinator")
+      ->check(CLI::Range(int64_t{0}, int64_t{3600}))
       ->capture_default_str();
   app.add_option(
          "--cache-dir", cache_dir,
@@ -219,7 +228,8 @@ int main(int argc, char** argv) {
   if (!session.ok()) return Fail(std::string(session.status().message()));
 
   rtdiff::CoordinatorSession* running = session->get();
-  std::thread watcher([running, checkpoints] {
+  std::thread drainer;
+  std::thread watcher([running, checkpoints, drain_seconds, &drainer] {
     int signals = 0;
     char byte = 0;
     while (::read(g_signal_pipe[0], &byte, 1) == 1 && byte != 0) {
@@ -227,9 +237,17 @@ int main(int argc, char** argv) {
         spdlog::warn("second stop signal: exiting now");
         std::_Exit(kExitFailure);
       }
-      spdlog::info("{}: stopping", byte == SIGTERM ? "SIGTERM" : "SIGINT");
-      running->Stop();
-      checkpoints->CancelFetches();
+      if (byte == SIGTERM) {
+        spdlog::info("SIGTERM: draining (up to {} s)", drain_seconds);
+        drainer = std::thread([running, checkpoints, drain_seconds] {
+          running->Drain(absl::Seconds(drain_seconds));
+          checkpoints->CancelFetches();
+        });
+      } else {
+        spdlog::info("SIGINT: stopping");
+        running->Stop();
+        checkpoints->CancelFetches();
+      }
     }
   });
 
@@ -237,6 +255,7 @@ int main(int argc, char** argv) {
   const char done = 0;
   [[maybe_unused]] const ssize_t n = ::write(g_signal_pipe[1], &done, 1);
   watcher.join();
+  if (drainer.joinable()) drainer.join();
   session->reset();  // cancels and joins the jobs
   return 0;
 }

@@ -31,9 +31,9 @@ spec:
         prometheus.io/port: "8080"
         prometheus.io/path: /metrics
     spec:
-      # SIGTERM: the worker cancels its jobs (within one sampling step) and leaves; the
-      # coordinator re-queues them at once.
-      terminationGracePeriodSeconds: 30
+      # SIGTERM drains the worker: running jobs get --drain-seconds (30) to finish, then are
+      # handed back; results are flushed and it exits 0. 30 + 15 s leaves room for the flush.
+      terminationGracePeriodSeconds: 45
       securityContext:
         runAsNonRoot: true
         runAsUser: 10001
@@ -69,6 +69,7 @@ spec:
             # is bit-identical whichever workers ran its jobs.
             - --threads=2
             - --slots=1
+            - --drain-seconds=30
             - --cache-dir=/var/cache/rtdiff
             - --health-listen=0.0.0.0:50052
             - --metrics-listen=0.0.0.0:8080

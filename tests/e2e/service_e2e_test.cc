@@ -162,17 +162,20 @@ class ServiceE2eTest : public ::testing::Test {
 
   // Starts an rtdiff-worker (1 compute thread, 1 slot) and waits until it has registered; its
   // metrics and health ports are the ones it prints (it binds port 0).
-  Worker& StartWorker() {
+  Worker& StartWorker(const std::vector<std::string>& extra_args = {}) {
     Worker& w = *workers_.emplace_back(std::make_unique<Worker>());
     const int n = ++processes_;
     w.cache_dir = Path(absl::StrCat("cache-", n));
-    w.process = std::make_unique<ChildProcess>(
-        kWorkerBinary,
-        std::vector<std::string>{"--coordinator", target_, "--threads", "1", "--slots", "1",
-                                 "--cache-dir", w.cache_dir, "--worker-id", absl::StrCat("w", n),
-                                 "--metrics-listen", "127.0.0.1:0", "--health-listen",
-                                 "127.0.0.1:0"},
-        Path(absl::StrCat("worker-", n, ".log")));
+    std::vector<std::string> args = {"--coordinator",    target_,
+                                     "--threads",        "1",
+                                     "--slots",          "1",
+                                     "--cache-dir",      w.cache_dir,
+                                     "--worker-id",      absl::StrCat("w", n),
+                                     "--metrics-listen", "127.0.0.1:0",
+                                     "--health-listen",  "127.0.0.1:0"};
+    args.insert(args.end(), extra_args.begin(), extra_args.end());
+    w.process = std::make_unique<ChildProcess>(kWorkerBinary, args,
+                                               Path(absl::StrCat("worker-", n, ".log")));
     std::smatch m;
     const std::string metrics = w.process->ReadLineStartingWith("metrics on", seconds(30));
     EXPECT_TRUE(std::regex_search(metrics, m, std::regex(R"(:(\d+)$)"))) << w.process->Stderr();
@@ -314,6 +317,73 @@ TEST_F(ServiceE2eTest, KillNineOfAWorkerMidRequestStillGivesTheLocalOutput) {
   ExpectSameTransitions(got, local, "after kill -9");
   EXPECT_EQ(MetricValue(CoordinatorMetrics(), "rtdiff_workers_connected"), 1);
   EXPECT_GE(MetricValue(CoordinatorMetrics(), "rtdiff_jobs_retried_total"), 1);
+}
+
+TEST_F(ServiceE2eTest, SigtermDrainsAWorkerItFinishesItsJobAndExitsZero) {
+  StartCoordinator(Path("repo"));
+  Worker& leaving = StartWorker();
+  StartWorker();
+  // 6 jobs of ~1 s each; the first worker gets SIGTERM when the first batch arrives.
+  const RemoteSynthesisRequest request = SlowRequest(6 * 4096 - 100, 24, 16);
+  std::atomic<bool> signalled{false};
+  TransitionBatch got = TransitionBatch::Empty(4, 2);
+  auto summary = client_->Synthesize(
+      request,
+      [&](const TransitionBatch& run, int64_t) {
+        got.Append(run, run.size());
+        if (!signalled.exchange(true)) leaving.process->Signal(SIGTERM);
+        return absl::OkStatus();
+      },
+      milliseconds(240000));
+  ASSERT_TRUE(summary.ok()) << summary.status();
+  EXPECT_EQ(leaving.process->Wait(seconds(30)), 0) << leaving.process->Stderr();
+  EXPECT_EQ(summary->transitions, request.num_transitions);
+  // It finished the job it was running after the signal instead of dropping it.
+  const std::string log = leaving.process->Stderr();
+  const size_t drain = log.find("SIGTERM: draining");
+  ASSERT_NE(drain, std::string::npos) << log;
+  EXPECT_NE(log.find("every result sent; closing the stream", drain), std::string::npos) << log;
+  const TransitionBatch local =
+      SynthesizeWithCli("slow",
+                        {"--num-transitions", std::to_string(request.num_transitions), "--seed",
+                         "11", "--steps", "24", "--states-per-job", "16", "--no-ood"},
+                        /*remote=*/false);
+  ExpectSameTransitions(got, local, "across a drain");
+  EXPECT_TRUE(
+      WaitFor([&] { return MetricValue(CoordinatorMetrics(), "rtdiff_workers_connected") == 1; }));
+}
+
+TEST_F(ServiceE2eTest, ADrainThatRunsOutHandsTheJobBackWithoutSpendingAnAttempt) {
+  // --max-attempts 1: a handed-back job counted as a failed attempt would fail the request.
+  StartCoordinator(Path("repo"), 0, {"--max-attempts", "1"});
+  Worker& leaving = StartWorker({"--drain-seconds", "0"});
+  Worker& staying = StartWorker();
+  // Two jobs of ~4 s each, one per worker.
+  const RemoteSynthesisRequest request = SlowRequest(2 * 4096 - 100, 96, 16);
+  std::optional<absl::StatusOr<TransitionBatch>> result;
+  std::thread client([&] { result = client_->SynthesizeAll(request, milliseconds(240000)); });
+  auto busy = [](const Worker* w) {
+    return MetricValue(HttpGet(w->metrics_port, "/metrics"), "rtdiff_worker_busy_slots");
+  };
+  ASSERT_TRUE(WaitFor([&] { return busy(&leaving) == 1 && busy(&staying) == 1; }, seconds(30)));
+  const auto signalled_at = std::chrono::steady_clock::now();
+  leaving.process->Signal(SIGTERM);
+  EXPECT_EQ(leaving.process->Wait(seconds(10)), 0) << leaving.process->Stderr();
+  const double exit_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - signalled_at).count();
+  client.join();
+  std::printf("[drain] the worker exited %.3f s after SIGTERM with a job handed back\n",
+              exit_seconds);
+  EXPECT_LT(exit_seconds, 5.0);
+  ASSERT_TRUE(result.has_value());
+  ASSERT_TRUE(result->ok()) << result->status();
+  const TransitionBatch local =
+      SynthesizeWithCli("slow",
+                        {"--num-transitions", std::to_string(request.num_transitions), "--seed",
+                         "11", "--steps", "96", "--states-per-job", "16", "--no-ood"},
+                        /*remote=*/false);
+  ExpectSameTransitions(**result, local, "after a job was handed back");
+  EXPECT_GE(MetricValue(CoordinatorMetrics(), R"(rtdiff_jobs_total{status="lost"})"), 1);
 }
 
 TEST_F(ServiceE2eTest, ClientCancelStopsTheWorkersJobsWithinOneSecond) {

@@ -445,6 +445,34 @@ TEST_F(JobSchedulerTest, AnAbandonedAttemptHoldsItsSlotUntilTheWorkerStopsListin
   EXPECT_EQ(a->Cancelled().size(), 1u);
 }
 
+TEST_F(JobSchedulerTest, ADrainingWorkerGetsNoJobsAndWhatItHandsBackIsNotAFailedAttempt) {
+  JobSchedulerOptions options;
+  options.max_attempts = 1;
+  auto s = Make(options);
+  auto a = AddWorker(*s, 1, 2);
+  const std::string id = Add(*s, Spec(25));  // one job at first (30 may suffice)
+  ASSERT_EQ(a->Assigned(), std::vector<std::string>{"r-1/0/1"});
+  s->DrainWorker(1);
+  Complete(*s, 1, "r-1/0/1", JobOutput(0, kTen));  // it finishes its running job...
+  EXPECT_EQ(a->Assigned().size(), 1u);             // ...and gets nothing new, slots or not
+  auto b = AddWorker(*s, 2, 1);
+  ASSERT_EQ(b->Assigned(), std::vector<std::string>{"r-1/1/1"});
+  Complete(*s, 2, "r-1/1/1", JobOutput(1, kTen));
+  ASSERT_EQ(b->Assigned().size(), 2u);
+  // Handed back by a draining worker: re-queued although max_attempts is 1.
+  s->DrainWorker(2);
+  v1::JobFailure handed_back;
+  handed_back.set_job_id("r-1/2/1");
+  handed_back.set_code(static_cast<int>(absl::StatusCode::kCancelled));
+  s->OnFailure(2, handed_back);
+  auto c = AddWorker(*s, 3, 1);
+  ASSERT_EQ(c->Assigned(), std::vector<std::string>{"r-1/2/2"});
+  Complete(*s, 3, "r-1/2/2", JobOutput(2, kTen));
+  Drained d = Drain(*s, id);
+  ASSERT_TRUE(d.summary.has_value()) << (d.error ? d.error->ToString() : "");
+  EXPECT_EQ(d.summary->transitions(), 25);
+}
+
 TEST_F(JobSchedulerTest, FailsWithAbortedNamingTheJobAfterMaxAttempts) {
   JobSchedulerOptions options;
   options.max_attempts = 2;
