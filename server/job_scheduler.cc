@@ -183,15 +183,21 @@ absl::StatusOr<std::string> JobScheduler::AddRequest(RequestSpec spec,
     Request& r = requests_[seq];
     r.id = id;
     r.spec = std::move(spec);
+    r.next_job = r.next_delivery = r.spec.first_job;
+    r.delivered = r.spec.first_stream_offset;
     r.job_bytes_bound = job_bytes;
     r.observer = std::move(observer);
     r.started = options_.clock();
     r.summary.set_model(r.spec.model);
     request_seq_[id] = seq;
-    spdlog::info("request {}: {} transitions of {} seed {} (K={} n={} steps={}{})", id,
+    spdlog::info("request {}: {} transitions of {} seed {} (K={} n={} steps={}{}{})", id,
                  r.spec.num_transitions, r.spec.model, r.spec.seed, r.spec.options.states_per_job(),
                  r.spec.options.noises_per_state(), r.spec.options.sampling_steps(),
-                 r.spec.initial_states ? ", explicit initial states" : "");
+                 r.spec.initial_states ? ", explicit initial states" : "",
+                 r.spec.first_job > 0 || r.spec.first_stream_offset > 0
+                     ? absl::StrCat(", resumed at job ", r.spec.first_job, " stream index ",
+                                    r.spec.first_stream_offset)
+                     : std::string());
     Advance(r, fx);
     AssignJobs(fx);
   }

@@ -114,6 +114,10 @@ struct RequestSpec {
   uint64_t seed = 0;
   v1::SynthesisOptions options;                     // every field set (defaults resolved)
   std::optional<v1::InitialStates> initial_states;  // job j takes rows [j·K, (j+1)·K) mod rows
+  // A resumed stream starts with job `first_job`, whose output begins at stream index
+  // `first_stream_offset` (< num_transitions); both 0 for a new one.
+  int64_t first_job = 0;
+  int64_t first_stream_offset = 0;
 
   int64_t states_per_job() const { return options.states_per_job(); }
   // The most transitions one job can yield: K·n·L.

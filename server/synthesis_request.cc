@@ -90,6 +90,29 @@ absl::StatusOr<RequestSpec> MakeRequestSpec(const v1::SynthesizeRequest& request
   spec.num_transitions = request.num_transitions();
   spec.seed = request.seed();
   spec.options = ToWireOptions(options);
+  if (request.has_resume()) {
+    const v1::ResumePoint& resume = request.resume();
+    const int64_t per_job = spec.max_transitions_per_job();
+    if (request.model().find('@') == std::string::npos) {
+      return absl::InvalidArgumentError(
+          "resume: model must be name@version, the version the interrupted stream reported");
+    }
+    if (resume.job() < 0 || resume.stream_offset() < 0 ||
+        resume.stream_offset() >= request.num_transitions()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("resume: job must be >= 0 and stream_offset in [0, num_transitions = ",
+                       request.num_transitions(), "), got job ", resume.job(), ", stream_offset ",
+                       resume.stream_offset()));
+    }
+    if (resume.stream_offset() / per_job > resume.job() ||
+        (resume.job() == 0 && resume.stream_offset() != 0)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "resume: stream_offset ", resume.stream_offset(), " cannot precede job ", resume.job(),
+          ": ", resume.job(), " jobs yield at most ", per_job, " transitions each"));
+    }
+    spec.first_job = resume.job();
+    spec.first_stream_offset = resume.stream_offset();
+  }
   return spec;
 }
 

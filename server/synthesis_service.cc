@@ -103,6 +103,7 @@ class SynthesizeReactor final : public grpc::ServerWriteReactor<v1::SynthesizeRe
     absl::StatusOr<RequestSpec> spec = MakeRequestSpec(request, **model);
     if (!spec.ok()) return spec.status();
     max_rows_ = MaxRowsPerMessage(spec->obs_dim, spec->action_dim);
+    model_ = spec->model;
     return scheduler_->AddRequest(*std::move(spec), weak_from_this());
   }
 
@@ -123,6 +124,12 @@ class SynthesizeReactor final : public grpc::ServerWriteReactor<v1::SynthesizeRe
           for (v1::TransitionBatch& batch :
                ToWireBatches(out.batch, out.stream_offset, max_rows_)) {
             if (batch.rows() == 0 && batch.trajectories_size() == 0) continue;
+            batch.set_job(out.job);
+            batch.set_job_first_transition(out.stream_offset);
+            if (!model_sent_) {  // the version a resume must name
+              batch.set_model(model_);
+              model_sent_ = true;
+            }
             *pending_.emplace_back().mutable_batch() = std::move(batch);
           }
           break;
@@ -149,12 +156,14 @@ class SynthesizeReactor final : public grpc::ServerWriteReactor<v1::SynthesizeRe
   std::shared_ptr<SynthesizeReactor> self_;
   AccessPolicy::RequestLease lease_;  // set in Begin, released in OnDone
   int64_t max_rows_ = 1;
+  std::string model_;  // name@version, set at admission
 
   absl::Mutex mu_;
   std::string request_id_ ABSL_GUARDED_BY(mu_);
   std::deque<v1::SynthesizeResponse> pending_ ABSL_GUARDED_BY(mu_);  // front: being written
   bool writing_ ABSL_GUARDED_BY(mu_) = false;
   bool summary_queued_ ABSL_GUARDED_BY(mu_) = false;
+  bool model_sent_ ABSL_GUARDED_BY(mu_) = false;
   FinishOnce finish_ ABSL_GUARDED_BY(mu_);
 };
 

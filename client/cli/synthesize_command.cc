@@ -75,11 +75,13 @@ absl::Status RunRemote(const SynthesizeFlags& f, const SynthesisOptions& options
   RTDIFF_RETURN_IF_ERROR(WriteSyntheticFile(f.out, info->env_name, *batch));
   std::printf(
       "wrote %s: %lld transitions from %lld trajectories via %s (%s, %lld jobs, %lld "
-      "retried, %lld cut by the OOD detector) in %.1f s (%.0f transitions/s)\n",
+      "retried, %lld cut by the OOD detector%s) in %.1f s (%.0f transitions/s)\n",
       f.out.c_str(), static_cast<long long>(batch->size()),
       static_cast<long long>(summary.trajectories), f.server.c_str(), summary.model.c_str(),
       static_cast<long long>(summary.jobs), static_cast<long long>(summary.jobs_retried),
-      static_cast<long long>(summary.truncated), seconds, batch->size() / seconds);
+      static_cast<long long>(summary.truncated),
+      summary.resumes > 0 ? absl::StrCat(", resumed ", summary.resumes, "x").c_str() : "", seconds,
+      batch->size() / seconds);
   return absl::OkStatus();
 }
 

@@ -2,4 +2,4 @@
 rtdiff_cc_library(NAME rtdiff_client
   SRCS synthesis_client.cc
   PUBLIC_DEPS rtdiff::data rtdiff::synthesis_options rtdiff::transport
-  DEPS rtdiff::wire rtdiff::base)
+  DEPS rtdiff::wire rtdiff::base spdlog::spdlog)

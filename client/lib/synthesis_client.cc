@@ -1,7 +1,9 @@
 #include "client/lib/synthesis_client.h"
 
 #include <grpcpp/grpcpp.h>
+#include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <thread>
 
 #include "absl/strings/ascii.h"
@@ -42,6 +44,39 @@ absl::StatusOr<std::string> ReadToken(const std::string& path) {
   return std::string(token);
 }
 
+// Rows [from, size) of `batch` and the records that start there (re-indexed from 0).
+TransitionBatch Tail(const TransitionBatch& batch, int64_t from) {
+  TransitionBatch tail = TransitionBatch::Empty(batch.observations.cols, batch.actions.cols);
+  auto rows = [from](FloatMatrix& dst, const FloatMatrix& src) {
+    dst.data.assign(src.data.begin() + from * src.cols, src.data.end());
+    dst.rows = src.rows - from;
+  };
+  rows(tail.observations, batch.observations);
+  rows(tail.actions, batch.actions);
+  rows(tail.next_observations, batch.next_observations);
+  tail.rewards.assign(batch.rewards.begin() + from, batch.rewards.end());
+  tail.terminals.assign(batch.terminals.begin() + from, batch.terminals.end());
+  tail.timeouts.assign(batch.timeouts.begin() + from, batch.timeouts.end());
+  for (TrajectoryRecord t : batch.trajectories) {
+    if (t.first_transition < from) continue;  // sent before the interruption
+    t.first_transition -= from;
+    tail.trajectories.push_back(t);
+  }
+  return tail;
+}
+
+// What one Synthesize call has received so far, across the attempts that resume it.
+struct StreamState {
+  int64_t received = 0;  // rows handed to on_batch
+  int64_t obs_dim = 0, action_dim = 0;
+  bool have_dims = false;
+  std::string model;                // name@version, from the first batch
+  int64_t job = -1, job_first = 0;  // the last batch's job and where its output began
+  int64_t trajectories = 0, truncated = 0;
+  std::vector<int64_t> length_histogram;  // of the records handed to on_batch
+  int resumes = 0;
+};
+
 }  // namespace
 
 struct SynthesisClient::Impl {
@@ -54,6 +89,11 @@ struct SynthesisClient::Impl {
     context.set_deadline(std::chrono::system_clock::now() + deadline);
     if (!authorization.empty()) context.AddMetadata("authorization", authorization);
   }
+  // One call of a Synthesize stream, continuing `st`.
+  absl::StatusOr<RemoteSynthesisSummary> Attempt(
+      const v1::SynthesizeRequest& wire, int64_t num_transitions,
+      const std::function<absl::Status(const TransitionBatch&, int64_t)>& on_batch,
+      std::chrono::milliseconds deadline, const std::atomic<bool>* cancel, StreamState& st);
 };
 
 SynthesisClient::SynthesisClient(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -117,8 +157,43 @@ absl::StatusOr<RemoteSynthesisSummary> SynthesisClient::Synthesize(
                                   request.initial_states.data.end());
     for (uint8_t t : request.initial_terminal) states->add_terminal(t != 0);
   }
+  using Clock = std::chrono::steady_clock;
+  const Clock::time_point give_up = Clock::now() + deadline;
+  StreamState state;
+  std::chrono::milliseconds backoff(100);
+  while (true) {
+    if (state.job >= 0) {  // resume where the interrupted stream was
+      wire.set_model(state.model);
+      wire.mutable_resume()->set_job(state.job);
+      wire.mutable_resume()->set_stream_offset(state.job_first);
+    }
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(give_up - Clock::now());
+    absl::StatusOr<RemoteSynthesisSummary> result =
+        impl_->Attempt(wire, request.num_transitions, on_batch, left, cancel, state);
+    // UNAVAILABLE: the coordinator went away (restart, crash, drain) or has no worker yet. The
+    // stream is a deterministic function of its request, so it resumes where it was.
+    if (result.ok() || !absl::IsUnavailable(result.status()) ||
+        (cancel != nullptr && cancel->load()) || Clock::now() + backoff >= give_up) {
+      return result;
+    }
+    spdlog::warn("synthesis stream interrupted after {} of {} transitions ({}); resuming in {} ms",
+                 state.received, request.num_transitions, result.status().ToString(),
+                 backoff.count());
+    for (auto until = Clock::now() + backoff; Clock::now() < until;) {
+      if (cancel != nullptr && cancel->load()) return absl::CancelledError("cancelled");
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    backoff = std::min<std::chrono::milliseconds>(backoff * 2, std::chrono::seconds(2));
+    ++state.resumes;
+  }
+}
+
+absl::StatusOr<RemoteSynthesisSummary> SynthesisClient::Impl::Attempt(
+    const v1::SynthesizeRequest& wire, int64_t num_transitions,
+    const std::function<absl::Status(const TransitionBatch&, int64_t)>& on_batch,
+    std::chrono::milliseconds deadline, const std::atomic<bool>* cancel, StreamState& st) {
   grpc::ClientContext context;
-  impl_->Prepare(context, deadline);
+  Prepare(context, deadline);
   // A watcher turns `cancel` into TryCancel (the stream read blocks otherwise).
   std::atomic<bool> done{false};
   std::thread watcher;
@@ -140,11 +215,12 @@ absl::StatusOr<RemoteSynthesisSummary> SynthesisClient::Synthesize(
   };
 
   std::unique_ptr<grpc::ClientReader<v1::SynthesizeResponse>> reader =
-      impl_->stub->Synthesize(&context, wire);
+      stub->Synthesize(&context, wire);
   v1::SynthesizeResponse response;
-  int64_t received = 0;
-  int64_t stream_obs_dim = 0, stream_action_dim = 0;  // the first batch's; later ones must agree
-  bool have_dims = false;
+  // Stream index of this response's next row: a resumed one starts where its first job began,
+  // and the rows already handed to on_batch are dropped.
+  int64_t position = wire.has_resume() ? wire.resume().stream_offset() : 0;
+  bool first_batch = true;
   bool have_summary = false;
   RemoteSynthesisSummary summary;
   absl::Status callback_status;
@@ -169,35 +245,73 @@ absl::StatusOr<RemoteSynthesisSummary> SynthesisClient::Synthesize(
       have_summary = true;
       continue;
     }
-    TransitionBatch run;
-    if (have_dims) run = TransitionBatch::Empty(stream_obs_dim, stream_action_dim);
-    callback_status = AppendWireBatch(response.batch(), received, &run);
-    if (!callback_status.ok()) {
-      callback_status = absl::DataLossError(
-          absl::StrCat("malformed stream from the server: ", callback_status.message()));
-    } else if (run.size() > request.num_transitions - received) {
-      callback_status = absl::DataLossError(
-          absl::StrCat("the server sent more than the ", request.num_transitions,
-                       " transitions asked for (", received + run.size(), " so far)"));
+    const v1::TransitionBatch& w = response.batch();
+    if (first_batch) {
+      if (st.model.empty()) {
+        st.model = w.model();
+      } else if (!w.model().empty() && w.model() != st.model) {
+        callback_status = absl::DataLossError(absl::StrCat("the resumed stream is of ", w.model(),
+                                                           ", the interrupted one of ", st.model));
+      }
+      first_batch = false;
     }
-    stream_obs_dim = run.observations.cols;
-    stream_action_dim = run.actions.cols;
-    have_dims = true;
-    if (callback_status.ok() && on_batch) callback_status = on_batch(run, received);
+    TransitionBatch run;
+    if (st.have_dims) run = TransitionBatch::Empty(st.obs_dim, st.action_dim);
+    if (callback_status.ok()) callback_status = AppendWireBatch(w, position, &run);
+    if (!callback_status.ok()) {
+      if (!absl::IsDataLoss(callback_status)) {
+        callback_status = absl::DataLossError(
+            absl::StrCat("malformed stream from the server: ", callback_status.message()));
+      }
+      context.TryCancel();
+      break;
+    }
+    st.obs_dim = run.observations.cols;
+    st.action_dim = run.actions.cols;
+    st.have_dims = true;
+    st.job = w.job();
+    st.job_first = w.job_first_transition();
+    const int64_t run_start = position;
+    position += run.size();
+    if (position <= st.received) continue;  // sent before the interruption
+    if (run_start < st.received) run = Tail(run, st.received - run_start);
+    if (run.size() > num_transitions - st.received) {
+      callback_status = absl::DataLossError(
+          absl::StrCat("the server sent more than the ", num_transitions,
+                       " transitions asked for (", st.received + run.size(), " so far)"));
+    }
+    if (callback_status.ok() && on_batch) callback_status = on_batch(run, st.received);
     if (!callback_status.ok()) {
       context.TryCancel();
       break;
     }
-    received += run.size();
+    st.received += run.size();
+    for (const TrajectoryRecord& t : run.trajectories) {
+      ++st.trajectories;
+      if (t.cut_distance >= 0) ++st.truncated;
+      if (t.length >= static_cast<int64_t>(st.length_histogram.size())) {
+        st.length_histogram.resize(static_cast<size_t>(t.length) + 1, 0);
+      }
+      ++st.length_histogram[static_cast<size_t>(t.length)];
+    }
   }
   const absl::Status status = FromGrpcStatus(reader->Finish());
   if (!callback_status.ok()) return finish(callback_status);
   if (!status.ok()) return finish(status);
   if (!have_summary) return finish(absl::DataLossError("the stream ended without a summary"));
-  if (received != request.num_transitions || summary.transitions != received) {
-    return finish(absl::DataLossError(
-        absl::StrCat("received ", received, " transitions, asked for ", request.num_transitions,
-                     "; summary says ", summary.transitions)));
+  if (st.received != num_transitions || summary.transitions != st.received) {
+    return finish(
+        absl::DataLossError(absl::StrCat("received ", st.received, " transitions, asked for ",
+                                         num_transitions, "; summary says ", summary.transitions)));
+  }
+  if (st.resumes > 0) {
+    // The server's counts cover only the last attempt, which re-sent part of a job: the
+    // client's own, over every row it handed on, are the stream's.
+    summary.trajectories = st.trajectories;
+    summary.truncated = st.truncated;
+    summary.length_histogram = st.length_histogram;
+    if (wire.has_resume()) summary.jobs += wire.resume().job();
+    summary.resumes = st.resumes;
   }
   return finish(summary);
 }

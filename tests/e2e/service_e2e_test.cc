@@ -386,6 +386,53 @@ TEST_F(ServiceE2eTest, ADrainThatRunsOutHandsTheJobBackWithoutSpendingAnAttempt)
   EXPECT_GE(MetricValue(CoordinatorMetrics(), R"(rtdiff_jobs_total{status="lost"})"), 1);
 }
 
+TEST_F(ServiceE2eTest, AStreamCutByACoordinatorSigkillResumesWithTheSameBytes) {
+  StartCoordinator(Path("repo"));
+  const int port = port_;
+  StartWorker();
+  StartWorker();
+  // 6 jobs of ~1 s each; the coordinator is killed once two jobs' worth arrived and restarted on
+  // the same port.
+  const RemoteSynthesisRequest request = SlowRequest(6 * 4096 - 100, 24, 16);
+  std::atomic<bool> killed{false};
+  std::chrono::steady_clock::time_point restarted;
+  TransitionBatch got = TransitionBatch::Empty(4, 2);
+  // StartCoordinator makes a new client_; the stream keeps its own.
+  const std::unique_ptr<SynthesisClient> streaming = std::move(client_);
+  auto summary = streaming->Synthesize(
+      request,
+      [&](const TransitionBatch& run, int64_t offset) {
+        EXPECT_EQ(offset, got.size()) << "a gap or an overlap in the stream";
+        got.Append(run, run.size());
+        if (got.size() >= 2 * 4096 && !killed.exchange(true)) {  // into job 1 or later
+          coordinator_->Signal(SIGKILL);
+          EXPECT_EQ(coordinator_->Wait(seconds(10)), 128 + SIGKILL);
+          StartCoordinator(Path("repo"), port);
+          restarted = std::chrono::steady_clock::now();
+        }
+        return absl::OkStatus();
+      },
+      milliseconds(240000));
+  ASSERT_TRUE(summary.ok()) << summary.status();
+  const double after_restart =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - restarted).count();
+  std::printf("[resume] the stream completed %.3f s after the new coordinator was listening\n",
+              after_restart);
+  EXPECT_GE(summary->resumes, 1);
+  // It resumed at a later job, not from the start.
+  EXPECT_TRUE(std::regex_search(coordinator_->Stderr(), std::regex("resumed at job [1-9]")))
+      << coordinator_->Stderr();
+  EXPECT_EQ(summary->transitions, request.num_transitions);
+  EXPECT_EQ(summary->jobs, 6);
+  const TransitionBatch local =
+      SynthesizeWithCli("slow",
+                        {"--num-transitions", std::to_string(request.num_transitions), "--seed",
+                         "11", "--steps", "24", "--states-per-job", "16", "--no-ood"},
+                        /*remote=*/false);
+  ExpectSameTransitions(got, local, "across a coordinator SIGKILL");
+  EXPECT_EQ(summary->trajectories, static_cast<int64_t>(local.trajectories.size()));
+}
+
 TEST_F(ServiceE2eTest, ClientCancelStopsTheWorkersJobsWithinOneSecond) {
   StartCoordinator(Path("repo"));
   std::vector<Worker*> ws = {&StartWorker(), &StartWorker()};

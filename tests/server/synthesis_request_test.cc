@@ -51,6 +51,32 @@ TEST_F(SynthesisRequestTest, ResolvesDefaultsAndTheModel) {
   EXPECT_FALSE(spec->initial_states.has_value());
 }
 
+TEST_F(SynthesisRequestTest, AResumePointIsCheckedAndCarriedIntoTheSpec) {
+  request_.set_model("maze@3");
+  request_.mutable_resume()->set_job(2);
+  request_.mutable_resume()->set_stream_offset(40);
+  auto spec = MakeRequestSpec(request_, model_);
+  ASSERT_TRUE(spec.ok()) << spec.status();
+  EXPECT_EQ(spec->first_job, 2);
+  EXPECT_EQ(spec->first_stream_offset, 40);
+
+  request_.set_model("maze");  // a bare name could resolve to a newer version
+  ExpectInvalid("resume: model must be name@version");
+  request_.set_model("maze@3");
+  request_.mutable_resume()->set_stream_offset(100);  // = N: nothing left to send
+  ExpectInvalid("resume: job must be >= 0 and stream_offset in [0, num_transitions = 100)");
+  request_.mutable_resume()->set_job(-1);
+  request_.mutable_resume()->set_stream_offset(0);
+  ExpectInvalid("resume: job must be >= 0");
+  request_.mutable_resume()->set_job(0);
+  request_.mutable_resume()->set_stream_offset(1);  // job 0 starts the stream
+  ExpectInvalid("cannot precede job 0");
+  request_.set_num_transitions(100000);
+  request_.mutable_resume()->set_job(1);
+  request_.mutable_resume()->set_stream_offset(32 * 8 * 5 * 2);  // one job cannot yield that
+  ExpectInvalid("cannot precede job 1");
+}
+
 TEST_F(SynthesisRequestTest, TransitionModelsYieldOneTransitionPerTrajectory) {
   model_.info.set_direction("transition");
   model_.info.set_horizon(0);

@@ -13,6 +13,7 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -72,13 +73,19 @@ class ScriptedService final : public v1::SynthesisService::Service {
  public:
   std::vector<v1::SynthesizeResponse> responses;
   grpc::Status end = grpc::Status::OK;
+  // Calls after the first play these instead (when set), ending OK.
+  std::optional<std::vector<v1::SynthesizeResponse>> later_responses;
   bool hold = false;  // after the responses, wait (bounded) for the client to cancel
   std::atomic<bool> saw_cancel{false};
   std::atomic<bool> finished{false};
 
   v1::SynthesizeRequest last_request() {
     std::lock_guard<std::mutex> lock(mu_);
-    return request_;
+    return requests_.back();
+  }
+  std::vector<v1::SynthesizeRequest> requests() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return requests_;
   }
 
   grpc::Status ListModels(grpc::ServerContext*, const v1::ListModelsRequest*,
@@ -109,13 +116,16 @@ class ScriptedService final : public v1::SynthesisService::Service {
 
   grpc::Status Synthesize(grpc::ServerContext* context, const v1::SynthesizeRequest* request,
                           grpc::ServerWriter<v1::SynthesizeResponse>* writer) override {
+    bool later;
     {
       std::lock_guard<std::mutex> lock(mu_);
-      request_ = *request;
+      requests_.push_back(*request);
+      later = requests_.size() > 1 && later_responses.has_value();
     }
-    for (const v1::SynthesizeResponse& r : responses) {
+    for (const v1::SynthesizeResponse& r : later ? *later_responses : responses) {
       if (!writer->Write(r)) break;
     }
+    if (later) return grpc::Status::OK;
     if (hold) {
       for (int i = 0; i < 500 && !context->IsCancelled(); ++i) {
         std::this_thread::sleep_for(std::chrono::milliseconds(10));
@@ -128,8 +138,18 @@ class ScriptedService final : public v1::SynthesisService::Service {
 
  private:
   std::mutex mu_;
-  v1::SynthesizeRequest request_;
+  std::vector<v1::SynthesizeRequest> requests_;
 };
+
+// Batch(first, rows) as rows of job `job`, whose output began at `job_first`.
+v1::SynthesizeResponse JobBatch(int64_t job, int64_t job_first, int64_t first, int64_t rows,
+                                const std::string& model = "") {
+  v1::SynthesizeResponse r = Batch(first, rows);
+  r.mutable_batch()->set_job(job);
+  r.mutable_batch()->set_job_first_transition(job_first);
+  r.mutable_batch()->set_model(model);
+  return r;
+}
 
 class SynthesisClientTest : public ::testing::Test {
  protected:
@@ -285,6 +305,56 @@ TEST_F(SynthesisClientTest, ServerErrorsKeepTheirCodeAndMessage) {
   auto info = client_->GetModel("nope");
   EXPECT_EQ(info.status().code(), absl::StatusCode::kNotFound);
   EXPECT_EQ(info.status().message(), "no model named 'nope'");
+}
+
+TEST_F(SynthesisClientTest, UnavailableResumesAtTheLastJobAndEveryRowArrivesOnce) {
+  // Job 0 is rows 0..3; job 1 (rows 4..6) is cut after two rows by UNAVAILABLE.
+  service_.responses = {JobBatch(0, 0, 0, 4, "umaze@2"), JobBatch(1, 4, 4, 2)};
+  service_.end = grpc::Status(grpc::StatusCode::UNAVAILABLE, "Socket closed");
+  // The resumed stream re-sends job 1 from its start (rows 4..6, its record at 4), then job 2.
+  service_.later_responses = std::vector<v1::SynthesizeResponse>{JobBatch(1, 4, 4, 3, "umaze@2"),
+                                                                 JobBatch(2, 7, 7, 3), Summary(10)};
+  std::vector<int64_t> offsets, record_starts;
+  std::vector<float> firsts;
+  auto result = client_->Synthesize(
+      Request(10),
+      [&](const TransitionBatch& run, int64_t offset) {
+        offsets.push_back(offset);
+        firsts.push_back(run.observations.at(0, 0));
+        for (const TrajectoryRecord& t : run.trajectories) {
+          record_starts.push_back(offset + t.first_transition);
+        }
+        return absl::OkStatus();
+      },
+      std::chrono::seconds(10));
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_EQ(offsets, (std::vector<int64_t>{0, 4, 6, 7}));
+  EXPECT_EQ(firsts, (std::vector<float>{0, 4, 6, 7}));        // row 6 is the first one not yet seen
+  EXPECT_EQ(record_starts, (std::vector<int64_t>{0, 4, 7}));  // job 1's record only once
+  EXPECT_EQ(result->resumes, 1);
+  EXPECT_EQ(result->transitions, 10);
+  EXPECT_EQ(result->trajectories, 3);  // counted by the client over what it handed on
+  const std::vector<v1::SynthesizeRequest> sent = service_.requests();
+  ASSERT_EQ(sent.size(), 2u);
+  EXPECT_FALSE(sent[0].has_resume());
+  EXPECT_EQ(sent[1].model(), "umaze@2");  // pinned to the version the stream began with
+  EXPECT_EQ(sent[1].resume().job(), 1);
+  EXPECT_EQ(sent[1].resume().stream_offset(), 4);
+  EXPECT_EQ(sent[1].seed(), 7);
+}
+
+TEST_F(SynthesisClientTest, UnavailableBeforeAnyRowRetriesFromTheStartUntilTheDeadline) {
+  service_.end = grpc::Status(grpc::StatusCode::UNAVAILABLE, "no worker is connected");
+  const auto start = std::chrono::steady_clock::now();
+  auto result = client_->SynthesizeAll(Request(10), std::chrono::milliseconds(1500));
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  EXPECT_EQ(result.status().code(), absl::StatusCode::kUnavailable) << result.status();
+  EXPECT_EQ(result.status().message(), "no worker is connected");
+  const std::vector<v1::SynthesizeRequest> sent = service_.requests();
+  EXPECT_GE(sent.size(), 3u);  // 100, 200, 400 ms backoff fit in 1.5 s
+  for (const v1::SynthesizeRequest& r : sent) EXPECT_FALSE(r.has_resume());
+  EXPECT_LT(seconds, 3.0);
 }
 
 TEST_F(SynthesisClientTest, CallbackErrorIsReturnedAndCancelsTheCallOnTheServer) {
