@@ -580,6 +580,7 @@ void JobScheduler::RemoveWorker(WorkerSession session, const std::string& reason
       if (options_.metrics != nullptr) options_.metrics->JobEnded(JobOutcome::kLost);
       Request& r = requests_.at(ref.request_seq);
       Job& job = r.jobs.at(ref.job);
+      if (it->second.draining) --job.attempts;  // it was leaving: not the job's fault
       Retry(r, job, absl::UnavailableError(absl::StrCat("worker ", name, " lost: ", reason)), fx);
     }
     workers_.erase(it);

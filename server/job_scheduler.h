@@ -180,8 +180,8 @@ class JobScheduler {
   void RemoveWorker(WorkerSession session, const std::string& reason);
   void OnResult(WorkerSession session, const v1::JobResultChunk& chunk);
   void OnFailure(WorkerSession session, const v1::JobFailure& failure);
-  // The worker is draining (v1::Draining): it gets no more jobs, and the jobs it hands back are
-  // re-queued without counting as failed attempts.
+  // The worker is draining (v1::Draining): it gets no more jobs, and the jobs it hands back (or
+  // still holds when its stream ends) are re-queued without counting as failed attempts.
   void DrainWorker(WorkerSession session);
   // The jobs the worker holds and their progress counts (v1::Heartbeat.jobs).
   void OnHeartbeat(WorkerSession session, const v1::Heartbeat& heartbeat);

@@ -153,7 +153,7 @@ void JobRunner::Shutdown() {
 }
 
 bool JobRunner::HasWorkOrStopping() const { return stopping_ || !queue_.empty(); }
-bool JobRunner::Idle() const { return jobs_.empty(); }
+bool JobRunner::Idle() const { return jobs_.empty() && completing_ == 0; }
 
 std::vector<std::shared_ptr<JobRunner::Job>> JobRunner::TakeQueued(const std::string* job_id) {
   std::vector<std::shared_ptr<Job>> taken;
@@ -197,6 +197,7 @@ void JobRunner::PoolLoop() {
       absl::MutexLock lock(&mu_);
       jobs_.erase(job->spec.job_id);
       --running_;
+      ++completing_;
       if (options_.metrics != nullptr) options_.metrics->SetBusySlots(running_);
     }
     if (options_.metrics != nullptr) {
@@ -204,6 +205,8 @@ void JobRunner::PoolLoop() {
                                   outcome.sampler_steps);
     }
     job->done(job->spec, std::move(outcome));
+    absl::MutexLock lock(&mu_);
+    --completing_;
   }
 }
 

@@ -84,7 +84,8 @@ class JobRunner {
   void CancelAll();
   // Cancels the jobs that have not started (completed with CANCELLED at once); returns how many.
   int CancelQueued();
-  // Waits until no job is queued or running; false when `timeout` passed first.
+  // Waits until no job is queued or running and every `done` callback has returned; false when
+  // `timeout` passed first.
   bool WaitIdle(absl::Duration timeout);
   // Jobs running now.
   int busy_slots() const;
@@ -120,6 +121,7 @@ class JobRunner {
   std::deque<std::shared_ptr<Job>> queue_ ABSL_GUARDED_BY(mu_);
   absl::flat_hash_map<std::string, std::shared_ptr<Job>> jobs_ ABSL_GUARDED_BY(mu_);
   int running_ ABSL_GUARDED_BY(mu_) = 0;
+  int completing_ ABSL_GUARDED_BY(mu_) = 0;  // finished jobs whose `done` is being called
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   std::vector<std::thread> threads_;
   absl::Mutex join_mu_;  // serialises Shutdown's join

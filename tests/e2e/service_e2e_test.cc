@@ -433,6 +433,36 @@ TEST_F(ServiceE2eTest, AStreamCutByACoordinatorSigkillResumesWithTheSameBytes) {
   EXPECT_EQ(summary->trajectories, static_cast<int64_t>(local.trajectories.size()));
 }
 
+TEST_F(ServiceE2eTest, ASigstoppedWorkerIsDroppedItsJobRerunAndItRejoinsAfterSigcont) {
+  StartCoordinator(Path("repo"));  // --heartbeat-ms 500: silent for 1.5 s means dropped
+  Worker& frozen = StartWorker();
+  StartWorker();
+  const RemoteSynthesisRequest request = SlowRequest(6 * 4096 - 100, 24, 16);
+  std::atomic<bool> stopped{false};
+  TransitionBatch got = TransitionBatch::Empty(4, 2);
+  auto summary = client_->Synthesize(
+      request,
+      [&](const TransitionBatch& run, int64_t) {
+        got.Append(run, run.size());
+        if (!stopped.exchange(true)) frozen.process->Signal(SIGSTOP);  // a real stop
+        return absl::OkStatus();
+      },
+      milliseconds(240000));
+  ASSERT_TRUE(summary.ok()) << summary.status();
+  EXPECT_GE(summary->jobs_retried, 1) << "the stopped worker held a job";
+  const TransitionBatch local =
+      SynthesizeWithCli("slow",
+                        {"--num-transitions", std::to_string(request.num_transitions), "--seed",
+                         "11", "--steps", "24", "--states-per-job", "16", "--no-ood"},
+                        /*remote=*/false);
+  ExpectSameTransitions(got, local, "with a SIGSTOPped worker");
+  EXPECT_EQ(MetricValue(CoordinatorMetrics(), "rtdiff_workers_connected"), 1);
+  frozen.process->Signal(SIGCONT);  // its stream is gone: it reconnects and registers again
+  EXPECT_TRUE(
+      WaitFor([&] { return MetricValue(CoordinatorMetrics(), "rtdiff_workers_connected") == 2; },
+              seconds(30)));
+}
+
 TEST_F(ServiceE2eTest, ClientCancelStopsTheWorkersJobsWithinOneSecond) {
   StartCoordinator(Path("repo"));
   std::vector<Worker*> ws = {&StartWorker(), &StartWorker()};
@@ -476,9 +506,16 @@ TEST_F(ServiceE2eTest, BadRequestsGetTheirStatusAndOthersCarryOn) {
   good.seed = 3;
   good.options.sampling_steps = 4;
   good.options.states_per_job = 2;
-  // No worker yet: the coordinator fails fast rather than waiting for one.
-  EXPECT_EQ(client_->SynthesizeAll(good, seconds(30)).status().code(),
-            absl::StatusCode::kUnavailable);
+  // No worker yet: the coordinator fails fast rather than waiting for one; the client retries
+  // (UNAVAILABLE resumes) until its deadline and then reports the coordinator's status.
+  const auto asked = std::chrono::steady_clock::now();
+  const absl::Status no_worker = client_->SynthesizeAll(good, seconds(2)).status();
+  EXPECT_EQ(no_worker.code(), absl::StatusCode::kUnavailable) << no_worker;
+  EXPECT_NE(no_worker.message().find("no worker is connected"), std::string::npos) << no_worker;
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - asked).count(), 5);
+  const double unavailable =
+      MetricValue(CoordinatorMetrics(), R"(rtdiff_requests_total{status="UNAVAILABLE"})");
+  EXPECT_GE(unavailable, 3);  // tried again after 100, 200, 400 ms at least
   StartWorker();
   ASSERT_TRUE(WaitFor([&] { return HealthStatus(target_, kService) == kServing; }));
 
@@ -516,7 +553,8 @@ TEST_F(ServiceE2eTest, BadRequestsGetTheirStatusAndOthersCarryOn) {
   EXPECT_EQ(ok->size(), 20);
   EXPECT_TRUE(CoordinatorMetricReaches(R"(rtdiff_requests_total{status="NOT_FOUND"})", 2))
       << CoordinatorMetrics();
-  EXPECT_TRUE(CoordinatorMetricReaches(R"(rtdiff_requests_total{status="UNAVAILABLE"})", 1))
+  EXPECT_EQ(MetricValue(CoordinatorMetrics(), R"(rtdiff_requests_total{status="UNAVAILABLE"})"),
+            unavailable)
       << CoordinatorMetrics();
 }
 
