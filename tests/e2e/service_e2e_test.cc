@@ -10,10 +10,12 @@
 //         a 256-row job costs ~30 ms, so jobs run long enough to be killed or cancelled mid-way.
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <unistd.h>
 
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -89,6 +91,66 @@ void ExpectSameTransitions(const TransitionBatch& got, const TransitionBatch& wa
   }
 }
 
+// A network namespace joined to this one by a veth pair (HOST_IP here, NS_IP inside), for
+// faults on a worker's link: Cut()/Heal() take the host end down and up (a partition: nothing
+// passes either way), Loss(p) drops a share p of the packets both ways (iptables' statistic
+// match). Removed, with its rules, on destruction. Needs root (these machines run tests as root).
+class LinkedNamespace {
+ public:
+  static std::unique_ptr<LinkedNamespace> Create(std::string* error) {
+    auto ns = std::unique_ptr<LinkedNamespace>(new LinkedNamespace());
+    const int id = static_cast<int>(::getpid() % 200) + 20;
+    ns->name = absl::StrCat("rtdiff-e2e-", ::getpid());
+    ns->host_if = absl::StrCat("rtdh", ::getpid() % 100000);
+    const std::string peer = absl::StrCat("rtdn", ::getpid() % 100000);
+    ns->host_ip = absl::StrCat("10.213.", id, ".1");
+    ns->ns_ip = absl::StrCat("10.213.", id, ".2");
+    for (const std::string& command :
+         {absl::StrCat("ip netns add ", ns->name),
+          absl::StrCat("ip link add ", ns->host_if, " type veth peer name ", peer),
+          absl::StrCat("ip link set ", peer, " netns ", ns->name),
+          absl::StrCat("ip addr add ", ns->host_ip, "/30 dev ", ns->host_if),
+          absl::StrCat("ip link set ", ns->host_if, " up"),
+          absl::StrCat("ip netns exec ", ns->name, " ip addr add ", ns->ns_ip, "/30 dev ", peer),
+          absl::StrCat("ip netns exec ", ns->name, " ip link set ", peer, " up"),
+          absl::StrCat("ip netns exec ", ns->name, " ip link set lo up")}) {
+      if (!ns->Run(command)) {
+        *error = absl::StrCat("`", command, "` failed");
+        return nullptr;
+      }
+    }
+    return ns;
+  }
+  ~LinkedNamespace() {
+    for (const std::string& rule : rules_) Run(absl::StrCat("iptables -D ", rule));
+    Run(absl::StrCat("ip netns del ", name));  // removes the veth pair too
+  }
+  bool Cut() { return Run(absl::StrCat("ip link set ", host_if, " down")); }
+  bool Heal() { return Run(absl::StrCat("ip link set ", host_if, " up")); }
+  bool Loss(double p) {
+    for (const std::string& rule :
+         {absl::StrCat("INPUT -i ", host_if, " -m statistic --mode random --probability ", p,
+                       " -j DROP"),
+          absl::StrCat("OUTPUT -o ", host_if, " -m statistic --mode random --probability ", p,
+                       " -j DROP")}) {
+      if (!Run(absl::StrCat("iptables -I ", rule))) return false;
+      rules_.push_back(rule);
+    }
+    return true;
+  }
+  // The command that runs a program inside the namespace.
+  std::vector<std::string> Prefix() const { return {"/usr/bin/env", "ip", "netns", "exec", name}; }
+
+  std::string name, host_if, host_ip, ns_ip;
+
+ private:
+  LinkedNamespace() = default;
+  bool Run(const std::string& command) const {
+    return std::system((command + " > /dev/null 2>&1").c_str()) == 0;
+  }
+  std::vector<std::string> rules_;
+};
+
 class ServiceE2eTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
@@ -129,11 +191,13 @@ class ServiceE2eTest : public ::testing::Test {
     coordinator_.reset();
   }
 
-  // Starts rtdiff-coordinator on `repo` (127.0.0.1, port `port` or any) and reads its ports.
+  // Starts rtdiff-coordinator on `repo` (on `host`, 127.0.0.1 by default, port `port` or any)
+  // and reads its ports; the test's client dials it on loopback.
   void StartCoordinator(const std::string& repo, int port = 0,
-                        const std::vector<std::string>& extra_args = {}) {
+                        const std::vector<std::string>& extra_args = {},
+                        const std::string& host = "127.0.0.1") {
     const std::string log = Path(absl::StrCat("coordinator-", ++processes_, ".log"));
-    std::vector<std::string> args = {"--listen",         absl::StrCat("127.0.0.1:", port),
+    std::vector<std::string> args = {"--listen",         absl::StrCat(host, ":", port),
                                      "--model-repo",     repo,
                                      "--metrics-listen", "127.0.0.1:0",
                                      "--heartbeat-ms",   "500"};
@@ -142,7 +206,7 @@ class ServiceE2eTest : public ::testing::Test {
     std::smatch m;
     const std::string listening =
         coordinator_->ReadLineStartingWith("rtdiff-coordinator listening", seconds(30));
-    ASSERT_TRUE(std::regex_search(listening, m, std::regex(R"(127\.0\.0\.1:(\d+))")))
+    ASSERT_TRUE(std::regex_search(listening, m, std::regex(R"(listening on [0-9.]+:(\d+))")))
         << "no listening line; stderr: " << coordinator_->Stderr();
     port_ = std::stoi(m[1].str());
     const std::string metrics = coordinator_->ReadLineStartingWith("metrics on", seconds(10));
@@ -161,12 +225,16 @@ class ServiceE2eTest : public ::testing::Test {
   };
 
   // Starts an rtdiff-worker (1 compute thread, 1 slot) and waits until it has registered; its
-  // metrics and health ports are the ones it prints (it binds port 0).
-  Worker& StartWorker(const std::vector<std::string>& extra_args = {}) {
+  // metrics and health ports are the ones it prints (it binds port 0). `coordinator` defaults to
+  // target_; with `prefix` (e.g. `ip netns exec NS`) the worker runs under that command.
+  Worker& StartWorker(const std::vector<std::string>& extra_args = {},
+                      const std::string& coordinator = "",
+                      const std::vector<std::string>& prefix = {}) {
     Worker& w = *workers_.emplace_back(std::make_unique<Worker>());
     const int n = ++processes_;
     w.cache_dir = Path(absl::StrCat("cache-", n));
-    std::vector<std::string> args = {"--coordinator",    target_,
+    const std::string dial = coordinator.empty() ? target_ : coordinator;
+    std::vector<std::string> args = {"--coordinator",    dial,
                                      "--threads",        "1",
                                      "--slots",          "1",
                                      "--cache-dir",      w.cache_dir,
@@ -174,8 +242,14 @@ class ServiceE2eTest : public ::testing::Test {
                                      "--metrics-listen", "127.0.0.1:0",
                                      "--health-listen",  "127.0.0.1:0"};
     args.insert(args.end(), extra_args.begin(), extra_args.end());
-    w.process = std::make_unique<ChildProcess>(kWorkerBinary, args,
-                                               Path(absl::StrCat("worker-", n, ".log")));
+    std::string binary = kWorkerBinary;
+    if (!prefix.empty()) {
+      args.insert(args.begin(), binary);
+      args.insert(args.begin(), prefix.begin() + 1, prefix.end());
+      binary = prefix.front();
+    }
+    w.process =
+        std::make_unique<ChildProcess>(binary, args, Path(absl::StrCat("worker-", n, ".log")));
     std::smatch m;
     const std::string metrics = w.process->ReadLineStartingWith("metrics on", seconds(30));
     EXPECT_TRUE(std::regex_search(metrics, m, std::regex(R"(:(\d+)$)"))) << w.process->Stderr();
@@ -184,7 +258,7 @@ class ServiceE2eTest : public ::testing::Test {
     EXPECT_TRUE(std::regex_search(health, m, std::regex(R"(:(\d+)$)"))) << w.process->Stderr();
     w.health_port = m.empty() ? 0 : std::stoi(m[1].str());
     const std::string line = w.process->ReadLineStartingWith("rtdiff-worker", seconds(30));
-    EXPECT_NE(line.find("registered with " + target_), std::string::npos)
+    EXPECT_NE(line.find("registered with " + dial), std::string::npos)
         << line << "; stderr: " << w.process->Stderr();
     return w;
   }
@@ -461,6 +535,66 @@ TEST_F(ServiceE2eTest, ASigstoppedWorkerIsDroppedItsJobRerunAndItRejoinsAfterSig
   EXPECT_TRUE(
       WaitFor([&] { return MetricValue(CoordinatorMetrics(), "rtdiff_workers_connected") == 2; },
               seconds(30)));
+}
+
+TEST_F(ServiceE2eTest, APartitionedWorkerIsDroppedAndRejoinsWhenThePartitionHeals) {
+  std::string error;
+  const std::unique_ptr<LinkedNamespace> net = LinkedNamespace::Create(&error);
+  ASSERT_NE(net, nullptr) << error << " (network namespaces need root and iproute2)";
+  StartCoordinator(Path("repo"), 0, {"--insecure"}, "0.0.0.0");
+  const std::string over_link = absl::StrCat(net->host_ip, ":", port_);
+  StartWorker({"--insecure"}, over_link, net->Prefix());  // the far side of the link
+  StartWorker();
+  const RemoteSynthesisRequest request = SlowRequest(6 * 4096 - 100, 24, 16);
+  std::atomic<bool> cut{false};
+  TransitionBatch got = TransitionBatch::Empty(4, 2);
+  auto summary = client_->Synthesize(
+      request,
+      [&](const TransitionBatch& run, int64_t) {
+        got.Append(run, run.size());
+        if (!cut.exchange(true)) {
+          EXPECT_TRUE(net->Cut());
+        }
+        return absl::OkStatus();
+      },
+      milliseconds(240000));
+  ASSERT_TRUE(summary.ok()) << summary.status();
+  EXPECT_GE(summary->jobs_retried, 1) << "the far worker held a job when the link was cut";
+  const TransitionBatch local =
+      SynthesizeWithCli("slow",
+                        {"--num-transitions", std::to_string(request.num_transitions), "--seed",
+                         "11", "--steps", "24", "--states-per-job", "16", "--no-ood"},
+                        /*remote=*/false);
+  ExpectSameTransitions(got, local, "across a partition");
+  EXPECT_EQ(MetricValue(CoordinatorMetrics(), "rtdiff_workers_connected"), 1);
+  ASSERT_TRUE(net->Heal());
+  EXPECT_TRUE(
+      WaitFor([&] { return MetricValue(CoordinatorMetrics(), "rtdiff_workers_connected") == 2; },
+              seconds(60)))
+      << "the far worker did not rejoin after the partition healed";
+}
+
+TEST_F(ServiceE2eTest, TwentyPercentPacketLossOnAWorkersLinkStillGivesTheExactStream) {
+  std::string error;
+  const std::unique_ptr<LinkedNamespace> net = LinkedNamespace::Create(&error);
+  ASSERT_NE(net, nullptr) << error << " (network namespaces need root and iproute2)";
+  StartCoordinator(Path("repo"), 0, {"--insecure"}, "0.0.0.0");
+  Worker& far = StartWorker({"--insecure"}, absl::StrCat(net->host_ip, ":", port_), net->Prefix());
+  StartWorker();
+  ASSERT_TRUE(net->Loss(0.2)) << "iptables with the statistic match is needed";
+  const RemoteSynthesisRequest request = SlowRequest(6 * 4096 - 100, 24, 16);
+  auto got = client_->SynthesizeAll(request, milliseconds(240000));
+  ASSERT_TRUE(got.ok()) << got.status();
+  const TransitionBatch local =
+      SynthesizeWithCli("slow",
+                        {"--num-transitions", std::to_string(request.num_transitions), "--seed",
+                         "11", "--steps", "24", "--states-per-job", "16", "--no-ood"},
+                        /*remote=*/false);
+  ExpectSameTransitions(*got, local, "with 20% packet loss on a worker's link");
+  // The lossy link carried work: the far worker finished jobs (or, dropped, had them re-run).
+  EXPECT_TRUE(std::regex_search(far.process->Stderr(),
+                                std::regex(R"(job \S+ \(request \S+\): \d+ transitions)")))
+      << far.process->Stderr();
 }
 
 TEST_F(ServiceE2eTest, ClientCancelStopsTheWorkersJobsWithinOneSecond) {
