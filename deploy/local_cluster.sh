@@ -122,8 +122,8 @@ stop_indices() {
 }
 
 # Stops the workers first (they leave the coordinator cleanly), then the coordinator. Runs once.
-# Workers get SIGINT, which stops them at once: SIGTERM would drain them (finish their running
-# jobs, up to --drain-seconds), pointless when the coordinator is going away too.
+# All get SIGINT, which stops them at once: SIGTERM would drain them (let running jobs and
+# requests finish, up to --drain-seconds), pointless when the whole cluster is going away.
 cleanup() {
   [ "$cleaned_up" -eq 1 ] && return 0
   cleaned_up=1
@@ -135,7 +135,7 @@ cleanup() {
     [ "$i" -gt 0 ] && worker_indices+=("$i")
   done
   [ "${#worker_indices[@]}" -gt 0 ] && stop_indices INT "${worker_indices[@]}"
-  stop_indices TERM 0
+  stop_indices INT 0
   rm -f "$RUN_DIR/address"
   log "stopped; logs in $RUN_DIR"
 }

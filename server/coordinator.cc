@@ -139,6 +139,7 @@ struct Coordinator::Impl {
   int metrics_port = 0;
   int health_port = 0;
   absl::Notification stop;
+  absl::Notification drain_abort;
   std::thread housekeeping;
   bool shut_down = false;
 
@@ -271,6 +272,29 @@ int Coordinator::metrics_port() const { return impl_->metrics_port; }
 int Coordinator::health_port() const { return impl_->health_port; }
 bool Coordinator::serving() const { return impl_->serving.serving(); }
 std::string Coordinator::MetricsText() const { return impl_->metrics.Scrape(); }
+
+int64_t Coordinator::Drain(absl::Duration grace) {
+  Impl* d = impl_.get();
+  d->serving.Shutdown();
+  d->scheduler->StopAdmitting(absl::UnavailableError(
+      "the coordinator is shutting down; retry once it (or another replica) is back"));
+  const int64_t active = d->scheduler->GetStats().requests;
+  spdlog::info("coordinator: draining, {} requests active; waiting up to {}", active,
+               absl::FormatDuration(grace));
+  const absl::Time deadline = absl::Now() + grace;
+  while (d->scheduler->GetStats().requests > 0 &&
+         !d->drain_abort.WaitForNotificationWithDeadline(
+             std::min(deadline, absl::Now() + absl::Milliseconds(50)))) {
+    if (absl::Now() >= deadline) break;
+  }
+  const int64_t left = d->scheduler->GetStats().requests;
+  if (left > 0) spdlog::warn("coordinator: {} requests still active after the drain", left);
+  return left;
+}
+
+void Coordinator::AbortDrain() {
+  if (!impl_->drain_abort.HasBeenNotified()) impl_->drain_abort.Notify();
+}
 
 void Coordinator::Shutdown(absl::Duration grace) {
   Impl* d = impl_.get();

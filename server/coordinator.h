@@ -72,6 +72,12 @@ class Coordinator {
   // NOT_SERVING, fails active requests and closes worker streams with UNAVAILABLE, then shuts the
   // server down, cancelling calls still running after `grace`. Idempotent.
   void Shutdown(absl::Duration grace);
+  // The graceful start of a shutdown (SIGTERM): NOT_SERVING, new requests refused with
+  // UNAVAILABLE, and waits up to `grace` for the active requests to finish (AbortDrain() ends
+  // the wait early). Workers stay connected so the requests can finish. Returns the number of
+  // requests still active; Shutdown() then ends them with UNAVAILABLE (clients resume elsewhere).
+  int64_t Drain(absl::Duration grace);
+  void AbortDrain();  // any thread
 
  private:
   struct Impl;

@@ -2,8 +2,9 @@
 // workers (design §3). Prints "rtdiff-coordinator listening on HOST:PORT" (the bound port, also
 // when 0 was asked for) and, with --metrics-listen, "metrics on HOST:PORT" (with --health-listen
 // "health on HOST:PORT"; without TLS a line saying so) on stdout once ready;
-// logs go to stderr. SIGINT / SIGTERM shut it down cleanly. Exit codes: 0 after a clean shutdown,
-// 2 for usage errors, 1 for failures (port in use, repository unreadable).
+// logs go to stderr. SIGTERM drains it (health NOT_SERVING, new requests refused, running ones
+// given --drain-seconds to finish), then shuts it down; SIGINT shuts it down at once. Exit codes: 0
+// after a clean shutdown, 2 for usage errors, 1 for failures (port in use, repository unreadable).
 #include <grpc/support/log.h>
 #include <signal.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
@@ -13,6 +14,7 @@
 #include <atomic>
 #include <cstdio>
 #include <string>
+#include <thread>
 
 #include "common/base/host_port.h"
 #include "common/rpc/transport_flags.h"
@@ -66,6 +68,7 @@ int Fail(int code, const std::string& message) {
 
 int main(int argc, char** argv) {
   rtdiff::server::CoordinatorOptions options;
+  int64_t drain_seconds = 20;
   std::string log_level = "info";
   CLI::App app{"rtdiff-coordinator: RTDiff synthesis service (coordinator)"};
   app.add_option("--listen", options.listen, "gRPC address HOST:PORT (port 0: any free port)")
@@ -107,6 +110,11 @@ int main(int argc, char** argv) {
                  "cancelled and re-run on another worker")
       ->capture_default_str()
       ->check(CLI::Range(int64_t{1}, int64_t{86400}));
+  app.add_option("--drain-seconds", drain_seconds,
+                 "On SIGTERM: how long running requests may take to finish before they are ended "
+                 "with UNAVAILABLE (clients resume them); 0 = at once. SIGINT does not wait")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{0}, int64_t{3600}));
   app.add_option("--heartbeat-ms", options.heartbeat_ms,
                  "Worker heartbeat interval; workers silent for 3 intervals are dropped")
       ->capture_default_str()
@@ -175,6 +183,22 @@ int main(int argc, char** argv) {
   int signal_number = 0;
   sigwait(&signals, &signal_number);
   spdlog::info("received {}", signal_number == SIGINT ? "SIGINT" : "SIGTERM");
+  if (signal_number == SIGTERM && drain_seconds > 0) {
+    // Let running requests finish; a second signal ends the wait.
+    std::atomic<bool> drained{false};
+    std::thread drain([&] {
+      (*coordinator)->Drain(absl::Seconds(drain_seconds));
+      drained = true;
+    });
+    const timespec poll = {0, 100 * 1000 * 1000};
+    while (!drained.load()) {
+      if (sigtimedwait(&signals, nullptr, &poll) > 0) {
+        spdlog::warn("second stop signal: ending the drain now");
+        (*coordinator)->AbortDrain();
+      }
+    }
+    drain.join();
+  }
   (*coordinator)->Shutdown(absl::Seconds(5));
   coordinator->reset();
   return 0;

@@ -168,6 +168,7 @@ absl::StatusOr<std::string> JobScheduler::AddRequest(RequestSpec spec,
   {
     absl::MutexLock lock(&mu_);
     if (!shutdown_.ok()) return shutdown_;
+    if (!admission_.ok()) return admission_;
     if (workers_.empty()) {
       return absl::UnavailableError(
           "no worker is connected to the coordinator (start rtdiff-worker, or wait for the "
@@ -805,6 +806,11 @@ void JobScheduler::Shutdown(const absl::Status& status) {
     }
   }
   fx.Run();
+}
+
+void JobScheduler::StopAdmitting(const absl::Status& status) {
+  absl::MutexLock lock(&mu_);
+  admission_ = status;
 }
 
 JobScheduler::Stats JobScheduler::GetStats() const {

@@ -190,6 +190,8 @@ class JobScheduler {
   void Tick();
   // Fails every request with `status` and refuses new ones with it.
   void Shutdown(const absl::Status& status);
+  // Refuses new requests with `status`; the active ones carry on.
+  void StopAdmitting(const absl::Status& status);
 
   struct Stats {
     int64_t requests = 0;
@@ -317,6 +319,7 @@ class JobScheduler {
   int64_t reserved_bytes_ ABSL_GUARDED_BY(mu_) = 0;      // all requests' reserved_bytes
   absl::Time no_workers_since_ ABSL_GUARDED_BY(mu_);
   absl::Status shutdown_ ABSL_GUARDED_BY(mu_);
+  absl::Status admission_ ABSL_GUARDED_BY(mu_);  // StopAdmitting()
 };
 
 }  // namespace rtdiff::server

@@ -31,8 +31,9 @@ spec:
         prometheus.io/port: "8080"
         prometheus.io/path: /metrics
     spec:
-      # Shutdown on SIGTERM: health NOT_SERVING, requests fail with UNAVAILABLE, worker streams
-      # closed, then a 5 s gRPC grace period: well inside 30 s.
+      # SIGTERM: health NOT_SERVING, new requests refused, running ones get --drain-seconds (20)
+      # to finish; the rest end with UNAVAILABLE (clients resume them on the next coordinator),
+      # then a 5 s gRPC grace period: 20 + 5 inside 30 s.
       terminationGracePeriodSeconds: 30
       securityContext:
         runAsNonRoot: true

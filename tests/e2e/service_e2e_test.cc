@@ -597,6 +597,42 @@ TEST_F(ServiceE2eTest, TwentyPercentPacketLossOnAWorkersLinkStillGivesTheExactSt
       << far.process->Stderr();
 }
 
+TEST_F(ServiceE2eTest, SigtermDrainsTheCoordinatorItsRunningStreamFinishesThenItExits) {
+  StartCoordinator(Path("repo"));
+  StartWorker();
+  StartWorker();
+  const RemoteSynthesisRequest request = SlowRequest(6 * 4096 - 100, 24, 16);
+  std::atomic<bool> signalled{false};
+  bool refused_while_draining = false;
+  TransitionBatch got = TransitionBatch::Empty(4, 2);
+  auto summary = client_->Synthesize(
+      request,
+      [&](const TransitionBatch& run, int64_t) {
+        got.Append(run, run.size());
+        if (!signalled.exchange(true)) {
+          coordinator_->Signal(SIGTERM);
+          // Health says NOT_SERVING at once, so probes and balancers stop sending new work.
+          refused_while_draining =
+              WaitFor([&] { return HealthStatus(target_, kService) != kServing; }, seconds(5));
+        }
+        return absl::OkStatus();
+      },
+      milliseconds(240000));
+  ASSERT_TRUE(summary.ok()) << summary.status();
+  EXPECT_TRUE(refused_while_draining);
+  EXPECT_EQ(summary->resumes, 0) << "the running stream was cut instead of drained";
+  EXPECT_EQ(summary->transitions, request.num_transitions);
+  EXPECT_EQ(coordinator_->Wait(seconds(15)), 0) << coordinator_->Stderr();
+  EXPECT_NE(coordinator_->Stderr().find("draining, 1 requests active"), std::string::npos)
+      << coordinator_->Stderr();
+  const TransitionBatch local =
+      SynthesizeWithCli("slow",
+                        {"--num-transitions", std::to_string(request.num_transitions), "--seed",
+                         "11", "--steps", "24", "--states-per-job", "16", "--no-ood"},
+                        /*remote=*/false);
+  ExpectSameTransitions(got, local, "across a coordinator drain");
+}
+
 TEST_F(ServiceE2eTest, ClientCancelStopsTheWorkersJobsWithinOneSecond) {
   StartCoordinator(Path("repo"));
   std::vector<Worker*> ws = {&StartWorker(), &StartWorker()};
