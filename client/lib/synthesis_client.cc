@@ -75,6 +75,7 @@ struct StreamState {
   int64_t trajectories = 0, truncated = 0;
   std::vector<int64_t> length_histogram;  // of the records handed to on_batch
   int resumes = 0;
+  bool server_ended = false;  // the last attempt ended with the server's (gRPC) status
 };
 
 }  // namespace
@@ -170,10 +171,15 @@ absl::StatusOr<RemoteSynthesisSummary> SynthesisClient::Synthesize(
     const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(give_up - Clock::now());
     absl::StatusOr<RemoteSynthesisSummary> result =
         impl_->Attempt(wire, request.num_transitions, on_batch, left, cancel, state);
-    // UNAVAILABLE: the coordinator went away (restart, crash, drain) or has no worker yet. The
-    // stream is a deterministic function of its request, so it resumes where it was.
-    if (result.ok() || !absl::IsUnavailable(result.status()) ||
-        (cancel != nullptr && cancel->load()) || Clock::now() + backoff >= give_up) {
+    // UNAVAILABLE: the coordinator went away (restart, crash, drain) or has no worker yet;
+    // CANCELLED that this client did not ask for: a coordinator shutting down can reset the
+    // stream before its status reaches the client. The stream is a deterministic function of
+    // its request, so it resumes where it was.
+    const bool interrupted =
+        !result.ok() && state.server_ended &&
+        (absl::IsUnavailable(result.status()) || absl::IsCancelled(result.status()));
+    if (!interrupted || (cancel != nullptr && cancel->load()) ||
+        Clock::now() + backoff >= give_up) {
       return result;
     }
     spdlog::warn("synthesis stream interrupted after {} of {} transitions ({}); resuming in {} ms",
@@ -296,8 +302,11 @@ absl::StatusOr<RemoteSynthesisSummary> SynthesisClient::Impl::Attempt(
     }
   }
   const absl::Status status = FromGrpcStatus(reader->Finish());
+  st.server_ended = false;
   if (!callback_status.ok()) return finish(callback_status);
+  st.server_ended = true;
   if (!status.ok()) return finish(status);
+  st.server_ended = false;
   if (!have_summary) return finish(absl::DataLossError("the stream ended without a summary"));
   if (st.received != num_transitions || summary.transitions != st.received) {
     return finish(

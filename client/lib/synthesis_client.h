@@ -72,12 +72,13 @@ class SynthesisClient {
   // breaks that contract (malformed or out-of-order batches, dims that change, more rows than
   // asked, no summary or one that disagrees, data after it) is DATA_LOSS, and on_batch never sees
   // a row past num_transitions. The server's own errors keep its code and message, except that
-  // UNAVAILABLE (the coordinator restarted, crashed or has no worker yet) is retried with backoff
-  // (100 ms doubling to 2 s) until the deadline: the retry resumes the stream (SynthesizeRequest
-  // .resume, the model pinned to the name@version it began with), and on_batch sees every row once,
-  // the same bytes as an uninterrupted stream. After a resume the summary's trajectory counts and
-  // histogram are the client's own over the rows it handed on, and jobs_retried covers only the
-  // last attempt.
+  // UNAVAILABLE (the coordinator restarted, crashed or has no worker yet) and a CANCELLED this
+  // client did not ask for (a coordinator shutting down can reset the stream) are retried with
+  // backoff (100 ms doubling to 2 s) until the deadline: the retry resumes the stream
+  // (SynthesizeRequest.resume, the model pinned to the name@version it began with), and on_batch
+  // sees every row once, the same bytes as an uninterrupted stream. After a resume the summary's
+  // trajectory counts and histogram are the client's own over the rows it handed on, and
+  // jobs_retried covers only the last attempt.
   [[nodiscard]] absl::StatusOr<RemoteSynthesisSummary> Synthesize(
       const RemoteSynthesisRequest& request,
       const std::function<absl::Status(const TransitionBatch& run, int64_t stream_offset)>&

@@ -343,6 +343,25 @@ TEST_F(SynthesisClientTest, UnavailableResumesAtTheLastJobAndEveryRowArrivesOnce
   EXPECT_EQ(sent[1].seed(), 7);
 }
 
+TEST_F(SynthesisClientTest, AServerSideCancelIsResumedButTheCallersOwnCancelIsNot) {
+  // A coordinator shutting down can reset the stream: CANCELLED the client did not ask for.
+  service_.responses = {JobBatch(0, 0, 0, 4, "umaze@2")};
+  service_.end = grpc::Status(grpc::StatusCode::CANCELLED, "Cancelled");
+  service_.later_responses = std::vector<v1::SynthesizeResponse>{
+      JobBatch(0, 0, 0, 4, "umaze@2"), JobBatch(1, 4, 4, 6), Summary(10)};  // from job 0 again
+  auto resumed = client_->SynthesizeAll(Request(10), std::chrono::seconds(10));
+  ASSERT_TRUE(resumed.ok()) << resumed.status();
+  EXPECT_EQ(resumed->size(), 10);
+  EXPECT_EQ(service_.requests().size(), 2u);
+  // The caller's callback asking to stop with CANCELLED is final.
+  auto stopped = client_->Synthesize(
+      Request(10), [](const TransitionBatch&, int64_t) { return absl::CancelledError("enough"); },
+      std::chrono::seconds(10));
+  EXPECT_EQ(stopped.status().code(), absl::StatusCode::kCancelled);
+  EXPECT_EQ(stopped.status().message(), "enough");
+  EXPECT_EQ(service_.requests().size(), 3u);
+}
+
 TEST_F(SynthesisClientTest, UnavailableBeforeAnyRowRetriesFromTheStartUntilTheDeadline) {
   service_.end = grpc::Status(grpc::StatusCode::UNAVAILABLE, "no worker is connected");
   const auto start = std::chrono::steady_clock::now();
