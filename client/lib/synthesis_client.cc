@@ -118,13 +118,35 @@ absl::StatusOr<std::unique_ptr<SynthesisClient>> SynthesisClient::Create(
   return std::unique_ptr<SynthesisClient>(new SynthesisClient(std::move(impl)));
 }
 
+namespace {
+
+// Runs a unary call until it is not UNAVAILABLE (the coordinator restarting, or not up yet) or
+// `deadline` passes, waiting 100 ms doubling to 2 s between tries; `call` gets the time left.
+absl::Status RetryUnavailable(std::chrono::milliseconds deadline,
+                              const std::function<absl::Status(std::chrono::milliseconds)>& call) {
+  using Clock = std::chrono::steady_clock;
+  const Clock::time_point give_up = Clock::now() + deadline;
+  std::chrono::milliseconds backoff(100);
+  while (true) {
+    const absl::Status status =
+        call(std::chrono::duration_cast<std::chrono::milliseconds>(give_up - Clock::now()));
+    if (!absl::IsUnavailable(status) || Clock::now() + backoff >= give_up) return status;
+    std::this_thread::sleep_for(backoff);
+    backoff = std::min<std::chrono::milliseconds>(backoff * 2, std::chrono::seconds(2));
+  }
+}
+
+}  // namespace
+
 absl::StatusOr<std::vector<RemoteModelInfo>> SynthesisClient::ListModels(
     std::chrono::milliseconds deadline) {
-  grpc::ClientContext context;
-  impl_->Prepare(context, deadline);
   v1::ListModelsResponse response;
-  RTDIFF_RETURN_IF_ERROR(
-      FromGrpcStatus(impl_->stub->ListModels(&context, v1::ListModelsRequest(), &response)));
+  RTDIFF_RETURN_IF_ERROR(RetryUnavailable(deadline, [&](std::chrono::milliseconds left) {
+    grpc::ClientContext context;
+    impl_->Prepare(context, left);
+    response.Clear();
+    return FromGrpcStatus(impl_->stub->ListModels(&context, v1::ListModelsRequest(), &response));
+  }));
   std::vector<RemoteModelInfo> out;
   for (const v1::ModelInfo& m : response.models()) out.push_back(FromWire(m));
   return out;
@@ -132,12 +154,15 @@ absl::StatusOr<std::vector<RemoteModelInfo>> SynthesisClient::ListModels(
 
 absl::StatusOr<RemoteModelInfo> SynthesisClient::GetModel(const std::string& model,
                                                           std::chrono::milliseconds deadline) {
-  grpc::ClientContext context;
-  impl_->Prepare(context, deadline);
   v1::GetModelRequest request;
   request.set_model(model);
   v1::ModelInfo response;
-  RTDIFF_RETURN_IF_ERROR(FromGrpcStatus(impl_->stub->GetModel(&context, request, &response)));
+  RTDIFF_RETURN_IF_ERROR(RetryUnavailable(deadline, [&](std::chrono::milliseconds left) {
+    grpc::ClientContext context;
+    impl_->Prepare(context, left);
+    response.Clear();
+    return FromGrpcStatus(impl_->stub->GetModel(&context, request, &response));
+  }));
   return FromWire(response);
 }
 

@@ -59,6 +59,8 @@ class SynthesisClient {
       const std::string& token_file = "");
   ~SynthesisClient();
 
+  // Both retry UNAVAILABLE (a coordinator restarting or not up yet) with backoff until the
+  // deadline, then return the last status.
   [[nodiscard]] absl::StatusOr<std::vector<RemoteModelInfo>> ListModels(
       std::chrono::milliseconds deadline = std::chrono::seconds(30));
   [[nodiscard]] absl::StatusOr<RemoteModelInfo> GetModel(

@@ -443,8 +443,14 @@ TEST(SynthesisClientCreateTest, EmptyTargetIsRefusedAndAnUnreachableServerIsUnav
   // Port 1 on loopback: nothing listens there (connection refused at once).
   auto client = SynthesisClient::Create("127.0.0.1:1");
   ASSERT_TRUE(client.ok());
-  auto models = (*client)->ListModels(std::chrono::seconds(5));
+  // Retried with backoff until the deadline, then the last UNAVAILABLE.
+  const auto start = std::chrono::steady_clock::now();
+  auto models = (*client)->ListModels(std::chrono::milliseconds(800));
   EXPECT_EQ(models.status().code(), absl::StatusCode::kUnavailable) << models.status();
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  EXPECT_GE(seconds, 0.3);  // 100 + 200 ms of backoff at least
+  EXPECT_LT(seconds, 2.0);
 }
 
 }  // namespace
