@@ -122,6 +122,7 @@ class Cluster {
 
   const std::string& target() const { return target_; }
   double CoordinatorCpuSeconds() const { return coordinator_->CpuSeconds(); }
+  int64_t CoordinatorResidentBytes() const { return coordinator_->ResidentBytes(); }
   double WorkersCpuSeconds() const {
     double total = 0;
     for (const auto& w : workers_) total += w->CpuSeconds();
@@ -344,6 +345,76 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
   }
   result.stream_transitions_per_s = received / result.stream_seconds;
   return result;
+}
+
+absl::StatusOr<std::vector<ServiceScalePoint>> RunServiceScaleBenchmark(
+    const ServiceScaleOptions& options) {
+  ServiceScaleOptions o = options;
+  if (o.workers.empty()) return absl::InvalidArgumentError("workers must not be empty");
+  for (int k : o.workers) {
+    if (k < 1 || k > 256) {
+      return absl::InvalidArgumentError(absl::StrCat("workers must be in [1, 256], got ", k));
+    }
+  }
+  if (o.jobs < 1) return absl::InvalidArgumentError("jobs must be >= 1");
+  if (o.states_per_job < 1) return absl::InvalidArgumentError("states_per_job must be >= 1");
+  if (o.bin_dir.empty()) o.bin_dir = OwnDirectory();
+  RTDIFF_RETURN_IF_ERROR(ConfigureComputeThreads(1));
+  ScratchDir scratch{
+      (fs::temp_directory_path() / absl::StrCat("rtdiff-bench-scale-", ::getpid())).string()};
+  fs::remove_all(scratch.path);
+  fs::create_directories(scratch.path + "/repo");
+  RTDIFF_RETURN_IF_ERROR(
+      WriteUntrainedCheckpoint(scratch.path + "/repo/stream/1", 16, 0, 16, o.seed));
+  SynthesisOptions job;
+  job.sampling_steps = 1;
+  job.ood_truncation = false;
+  job.noise_control = false;
+  job.states_per_job = o.states_per_job;
+  const int64_t per_job = o.states_per_job * job.noises_per_state * 32;
+  const double row_mib = static_cast<double>(sizeof(float) * (2 * 4 + 2 + 1) + 2) / (1 << 20);
+
+  std::vector<ServiceScalePoint> points;
+  for (int k : o.workers) {
+    const std::string dir = absl::StrCat(scratch.path, "/k", k);
+    fs::create_directories(dir);
+    RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<Cluster> cluster,
+                            Cluster::Start(o.bin_dir, scratch.path + "/repo", dir, k, 1));
+    RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<SynthesisClient> client,
+                            SynthesisClient::Create(cluster->target()));
+    // Warm: every worker fetches and loads the checkpoint (2 jobs per worker).
+    RemoteSynthesisRequest request;
+    request.model = "stream";
+    request.seed = o.seed;
+    request.options = job;
+    request.num_transitions = per_job * 2 * k;
+    RTDIFF_RETURN_IF_ERROR(client->SynthesizeAll(request, milliseconds(600 * 1000)).status());
+
+    request.num_transitions = per_job * o.jobs;
+    ServiceScalePoint p;
+    p.workers = k;
+    const double coordinator_cpu = cluster->CoordinatorCpuSeconds();
+    const double workers_cpu = cluster->WorkersCpuSeconds();
+    const double client_cpu = ProcessCpuSeconds();
+    RemoteSynthesisSummary summary;
+    const Clock::time_point start = Clock::now();
+    RTDIFF_ASSIGN_OR_RETURN(TransitionBatch batch,
+                            client->SynthesizeAll(request, milliseconds(3600 * 1000), &summary));
+    p.seconds = SecondsSince(start);
+    p.coordinator_cpu_seconds = cluster->CoordinatorCpuSeconds() - coordinator_cpu;
+    p.workers_cpu_seconds = cluster->WorkersCpuSeconds() - workers_cpu;
+    p.client_cpu_seconds = ProcessCpuSeconds() - client_cpu;
+    p.coordinator_rss_mb = static_cast<double>(cluster->CoordinatorResidentBytes()) / (1 << 20);
+    p.jobs = summary.jobs;
+    p.transitions = batch.size();
+    p.jobs_per_s = static_cast<double>(p.jobs) / p.seconds;
+    p.transitions_per_s = static_cast<double>(p.transitions) / p.seconds;
+    p.coordinator_cpu_ms_per_job = 1000 * p.coordinator_cpu_seconds / static_cast<double>(p.jobs);
+    p.coordinator_cpu_ms_per_mb =
+        1000 * p.coordinator_cpu_seconds / (static_cast<double>(p.transitions) * row_mib);
+    points.push_back(p);
+  }
+  return points;
 }
 
 }  // namespace rtdiff

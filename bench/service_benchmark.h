@@ -34,6 +34,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "absl/status/statusor.h"
 
@@ -72,6 +73,38 @@ struct ServiceBenchResult {
   double stream_cpu_seconds_coordinator = 0;
   double stream_cpu_seconds_client = 0;
 };
+
+// Capacity of one coordinator (issue 14): for each K in `workers`, a fresh coordinator and K
+// rtdiff-worker processes (one slot, one compute thread each) on the tiny streaming checkpoint
+// of part 3 (1 Heun step, `states_per_job` × 8 noises × 32 transitions per job, no detector),
+// one request of `jobs` jobs received by this process. Jobs are cheap on purpose: what is
+// measured is the coordinator's scheduling and streaming, not sampling. With more workers than
+// cores the workers share the cores, so jobs/s stops growing at the machine, not at the
+// coordinator; coordinator CPU per job is the number that extrapolates.
+struct ServiceScaleOptions {
+  std::vector<int> workers = {1, 2, 4, 8, 16};  // each >= 1
+  int64_t jobs = 400;                           // per point, >= 1
+  int64_t states_per_job = 8;                   // >= 1
+  uint64_t seed = 1;
+  std::string bin_dir;  // "" = ours
+};
+
+struct ServiceScalePoint {
+  int workers = 0;
+  int64_t jobs = 0, transitions = 0;
+  double seconds = 0;  // request to summary
+  double jobs_per_s = 0, transitions_per_s = 0;
+  double coordinator_cpu_seconds = 0;  // during the request
+  double coordinator_cpu_ms_per_job = 0;
+  double coordinator_cpu_ms_per_mb = 0;  // per MiB of transitions streamed to the client
+  double coordinator_rss_mb = 0;         // at the end of the request
+  double workers_cpu_seconds = 0, client_cpu_seconds = 0;
+};
+
+// INVALID_ARGUMENT naming the option when one is out of range; FAILED_PRECONDITION when a
+// process does not come up; otherwise the first error of a run.
+[[nodiscard]] absl::StatusOr<std::vector<ServiceScalePoint>> RunServiceScaleBenchmark(
+    const ServiceScaleOptions& options);
 
 // Runs the three measurements. INVALID_ARGUMENT naming the option when one is out of range;
 // FAILED_PRECONDITION when a binary is missing or a process does not come up (its stderr quoted);

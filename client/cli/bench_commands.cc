@@ -1,9 +1,11 @@
 #include "client/cli/bench_commands.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -142,9 +144,52 @@ absl::Status RunSampler(SamplerFlags f) {
 struct ServiceFlags {
   ServiceBenchOptions options;
   bool json = false;
+  std::vector<int> scale;  // --scale: run the capacity measurement instead
+  int64_t scale_jobs = 400;
 };
 
+absl::Status RunServiceScale(const ServiceFlags& f) {
+  ServiceScaleOptions o;
+  o.workers = f.scale;
+  o.jobs = f.scale_jobs;
+  o.seed = f.options.seed;
+  for (int k : o.workers) {
+    if (k < 1 || k > 256)
+      return UsageError("--scale", absl::StrCat("must be in [1, 256], got ", k));
+  }
+  if (o.jobs < 1) return UsageError("--scale-jobs", absl::StrCat("must be > 0, got ", o.jobs));
+  RTDIFF_ASSIGN_OR_RETURN(const std::vector<ServiceScalePoint> points, RunServiceScaleBenchmark(o));
+  std::printf(
+      "service scale: one request of %lld tiny jobs (%lld transitions each, 1 Heun step) per "
+      "point, K workers with one slot and one thread each, on %u cores\n",
+      static_cast<long long>(o.jobs), static_cast<long long>(o.states_per_job * 8 * 32),
+      std::max(1u, std::thread::hardware_concurrency()));
+  std::printf("  %4s %9s %12s %13s %15s %14s %9s %12s\n", "K", "jobs/s", "Mtrans/s", "coord CPU s",
+              "coord ms/job", "coord ms/MiB", "coord MB", "workers CPU");
+  nlohmann::json all = nlohmann::json::array();
+  for (const ServiceScalePoint& p : points) {
+    std::printf("  %4d %9.1f %12.3f %13.3f %15.3f %14.3f %9.1f %12.2f\n", p.workers, p.jobs_per_s,
+                p.transitions_per_s / 1e6, p.coordinator_cpu_seconds, p.coordinator_cpu_ms_per_job,
+                p.coordinator_cpu_ms_per_mb, p.coordinator_rss_mb, p.workers_cpu_seconds);
+    all.push_back({{"workers", p.workers},
+                   {"jobs", p.jobs},
+                   {"transitions", p.transitions},
+                   {"seconds", p.seconds},
+                   {"jobs_per_s", p.jobs_per_s},
+                   {"transitions_per_s", p.transitions_per_s},
+                   {"coordinator_cpu_seconds", p.coordinator_cpu_seconds},
+                   {"coordinator_cpu_ms_per_job", p.coordinator_cpu_ms_per_job},
+                   {"coordinator_cpu_ms_per_mb", p.coordinator_cpu_ms_per_mb},
+                   {"coordinator_rss_mb", p.coordinator_rss_mb},
+                   {"workers_cpu_seconds", p.workers_cpu_seconds},
+                   {"client_cpu_seconds", p.client_cpu_seconds}});
+  }
+  if (f.json) std::printf("%s\n", all.dump().c_str());
+  return absl::OkStatus();
+}
+
 absl::Status RunService(const ServiceFlags& f) {
+  if (!f.scale.empty()) return RunServiceScale(f);
   const ServiceBenchOptions& o = f.options;
   if (o.workers < 1) return UsageError("--workers", absl::StrCat("must be >= 1, got ", o.workers));
   if (o.threads < 0) {
@@ -329,6 +374,13 @@ void RegisterBenchCommands(CLI::App& app, int* exit_code) {
                    "Transitions of the streaming run")
       ->default_val(so.stream_transitions);
   service->add_flag("--json", sf->json, "Print one JSON object on the last line");
+  service
+      ->add_option("--scale", sf->scale,
+                   "Instead: the capacity of one coordinator, a fresh cluster of each of these "
+                   "worker counts (e.g. 1,2,4,8,16,32,64) serving tiny jobs")
+      ->delimiter(',');
+  service->add_option("--scale-jobs", sf->scale_jobs, "Jobs per --scale point")
+      ->default_val(sf->scale_jobs);
   service->callback([sf, exit_code] { *exit_code = ReportAndExitCode(RunService(*sf)); });
 
   auto af = std::make_shared<AgentFlags>();
