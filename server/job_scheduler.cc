@@ -62,13 +62,14 @@ absl::Status CheckValues(const TransitionBatch& batch, int64_t from) {
   return absl::OkStatus();
 }
 
-// Bytes `batch` holds: its rows (2·obs + action + reward floats, two flag bytes) and records.
+// Bytes of one transition: 2·obs + action + reward floats and two flag bytes.
+int64_t RowBytes(int64_t obs_dim, int64_t action_dim) {
+  return static_cast<int64_t>(sizeof(float)) * (2 * obs_dim + action_dim + 1) + 2;
+}
+
+// Bytes `batch` holds: its rows and its trajectory records.
 int64_t BatchBytes(const TransitionBatch& batch) {
-  const int64_t row =
-      static_cast<int64_t>(sizeof(float)) *
-          (batch.observations.cols + batch.next_observations.cols + batch.actions.cols + 1) +
-      2;
-  return batch.size() * row +
+  return batch.size() * RowBytes(batch.observations.cols, batch.actions.cols) +
          static_cast<int64_t>(batch.trajectories.size() * sizeof(TrajectoryRecord));
 }
 
@@ -83,8 +84,7 @@ absl::StatusCode WorkerCode(int32_t code) {
 
 int64_t JobBytesBound(const RequestSpec& spec) {
   constexpr int64_t kMax = std::numeric_limits<int64_t>::max();
-  const int64_t row =
-      static_cast<int64_t>(sizeof(float)) * (2 * spec.obs_dim + spec.action_dim + 1) + 2;
+  const int64_t row = RowBytes(spec.obs_dim, spec.action_dim);
   int64_t records = 0, rows = 0, row_bytes = 0, record_bytes = 0, total = 0;
   if (__builtin_mul_overflow(spec.options.states_per_job(), spec.options.noises_per_state(),
                              &records) ||
@@ -405,11 +405,11 @@ void JobScheduler::CancelJobs(Request& r, Effects& fx) {
   PublishQueueDepth();
 }
 
-void JobScheduler::Retry(Request& r, Job& job, const absl::Status& why, Effects& fx) {
-  if (job.attempts >= options_.max_attempts) {
+void JobScheduler::Retry(Request& r, Job& job, const absl::Status& why, Effects& fx, bool failed) {
+  if (failed && ++job.failed_attempts >= options_.max_attempts) {
     Fail(r,
          absl::AbortedError(absl::StrCat("job ", job.index, " of request ", r.id, " failed ",
-                                         job.attempts, " attempts; last: ", why.message())),
+                                         job.failed_attempts, " attempts; last: ", why.message())),
          fx);
     return;
   }
@@ -485,7 +485,6 @@ void JobScheduler::AssignJobs(Effects& fx) {
 void JobScheduler::StartAttempt(Request& r, Job& job, WorkerSession session, Worker& worker,
                                 Effects& fx) {
   --r.queued_jobs;
-  ++job.attempts;
   ++job.attempts_started;
   job.attempt_id = absl::StrCat(r.id, "/", job.index, "/", job.attempts_started);
   job.state = JobState::kRunning;
@@ -581,8 +580,9 @@ void JobScheduler::RemoveWorker(WorkerSession session, const std::string& reason
       if (options_.metrics != nullptr) options_.metrics->JobEnded(JobOutcome::kLost);
       Request& r = requests_.at(ref.request_seq);
       Job& job = r.jobs.at(ref.job);
-      if (it->second.draining) --job.attempts;  // it was leaving: not the job's fault
-      Retry(r, job, absl::UnavailableError(absl::StrCat("worker ", name, " lost: ", reason)), fx);
+      // A draining worker was leaving: not the job's fault.
+      Retry(r, job, absl::UnavailableError(absl::StrCat("worker ", name, " lost: ", reason)), fx,
+            /*failed=*/!it->second.draining);
     }
     workers_.erase(it);
     if (workers_.empty()) no_workers_since_ = options_.clock();
@@ -677,12 +677,11 @@ void JobScheduler::FailAttempt(WorkerSession session, Request& r, Job& job,
   if (workers_.at(session).draining && (failure.retryable() || absl::IsCancelled(status))) {
     // Handed back by a worker shutting down: not the job's fault, not a failed attempt.
     if (options_.metrics != nullptr) options_.metrics->JobEnded(JobOutcome::kLost);
-    --job.attempts;
     job.avoid = session;
     Retry(r, job,
           absl::UnavailableError(
               absl::StrCat("handed back by draining worker ", workers_.at(session).name)),
-          fx);
+          fx, /*failed=*/false);
     return;
   }
   if (options_.metrics != nullptr) options_.metrics->JobEnded(JobOutcome::kFailed);

@@ -208,8 +208,8 @@ class JobScheduler {
   struct Job {
     int64_t index = 0;
     JobState state = JobState::kQueued;
-    int attempts = 0;                    // counted against max_attempts (hand-backs are not)
     int attempts_started = 0;            // numbers the attempt ids, so they are never reused
+    int failed_attempts = 0;             // counted against max_attempts (hand-backs are not)
     std::string attempt_id;              // of the current (or last) attempt
     WorkerSession worker = 0;            // kRunning: where
     std::optional<WorkerSession> avoid;  // the worker of the last failed attempt
@@ -280,7 +280,9 @@ class JobScheduler {
   void Complete(Request& r, Effects& fx) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void Fail(Request& r, const absl::Status& status, Effects& fx) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void CancelJobs(Request& r, Effects& fx) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  void Retry(Request& r, Job& job, const absl::Status& why, Effects& fx)
+  // Re-queues `job`, or fails the request once `max_attempts` attempts failed. `failed` = false:
+  // the attempt was handed back (a draining worker) and does not count.
+  void Retry(Request& r, Job& job, const absl::Status& why, Effects& fx, bool failed = true)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void AssignJobs(Effects& fx) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void StartAttempt(Request& r, Job& job, WorkerSession session, Worker& worker, Effects& fx)

@@ -120,33 +120,50 @@ absl::StatusOr<std::unique_ptr<SynthesisClient>> SynthesisClient::Create(
 
 namespace {
 
-// Runs a unary call until it is not UNAVAILABLE (the coordinator restarting, or not up yet) or
-// `deadline` passes, waiting 100 ms doubling to 2 s between tries; `call` gets the time left.
-absl::Status RetryUnavailable(std::chrono::milliseconds deadline,
-                              const std::function<absl::Status(std::chrono::milliseconds)>& call) {
+// Runs `call` (given the time left) until `retry` says no to its status, `cancel` (optional)
+// becomes true, or the next wait would pass `deadline`; waits 100 ms doubling to 2 s between
+// tries, telling `on_retry` (optional) first. Returns the last call's status, or CANCELLED when
+// `cancel` became true during a wait.
+absl::Status RetryWithBackoff(
+    std::chrono::milliseconds deadline, const std::atomic<bool>* cancel,
+    const std::function<absl::Status(std::chrono::milliseconds)>& call,
+    const std::function<bool(const absl::Status&)>& retry,
+    const std::function<void(const absl::Status&, std::chrono::milliseconds)>& on_retry = nullptr) {
   using Clock = std::chrono::steady_clock;
   const Clock::time_point give_up = Clock::now() + deadline;
+  auto cancelled = [cancel] { return cancel != nullptr && cancel->load(); };
   std::chrono::milliseconds backoff(100);
   while (true) {
     const absl::Status status =
         call(std::chrono::duration_cast<std::chrono::milliseconds>(give_up - Clock::now()));
-    if (!absl::IsUnavailable(status) || Clock::now() + backoff >= give_up) return status;
-    std::this_thread::sleep_for(backoff);
+    if (!retry(status) || cancelled() || Clock::now() + backoff >= give_up) return status;
+    if (on_retry) on_retry(status, backoff);
+    for (auto until = Clock::now() + backoff; Clock::now() < until;) {
+      if (cancelled()) return absl::CancelledError("cancelled");
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
     backoff = std::min<std::chrono::milliseconds>(backoff * 2, std::chrono::seconds(2));
   }
 }
+
+// A unary call meeting a coordinator that is restarting or not up yet.
+bool IsUnavailable(const absl::Status& status) { return absl::IsUnavailable(status); }
 
 }  // namespace
 
 absl::StatusOr<std::vector<RemoteModelInfo>> SynthesisClient::ListModels(
     std::chrono::milliseconds deadline) {
   v1::ListModelsResponse response;
-  RTDIFF_RETURN_IF_ERROR(RetryUnavailable(deadline, [&](std::chrono::milliseconds left) {
-    grpc::ClientContext context;
-    impl_->Prepare(context, left);
-    response.Clear();
-    return FromGrpcStatus(impl_->stub->ListModels(&context, v1::ListModelsRequest(), &response));
-  }));
+  RTDIFF_RETURN_IF_ERROR(RetryWithBackoff(
+      deadline, nullptr,
+      [&](std::chrono::milliseconds left) {
+        grpc::ClientContext context;
+        impl_->Prepare(context, left);
+        response.Clear();
+        return FromGrpcStatus(
+            impl_->stub->ListModels(&context, v1::ListModelsRequest(), &response));
+      },
+      IsUnavailable));
   std::vector<RemoteModelInfo> out;
   for (const v1::ModelInfo& m : response.models()) out.push_back(FromWire(m));
   return out;
@@ -157,12 +174,15 @@ absl::StatusOr<RemoteModelInfo> SynthesisClient::GetModel(const std::string& mod
   v1::GetModelRequest request;
   request.set_model(model);
   v1::ModelInfo response;
-  RTDIFF_RETURN_IF_ERROR(RetryUnavailable(deadline, [&](std::chrono::milliseconds left) {
-    grpc::ClientContext context;
-    impl_->Prepare(context, left);
-    response.Clear();
-    return FromGrpcStatus(impl_->stub->GetModel(&context, request, &response));
-  }));
+  RTDIFF_RETURN_IF_ERROR(RetryWithBackoff(
+      deadline, nullptr,
+      [&](std::chrono::milliseconds left) {
+        grpc::ClientContext context;
+        impl_->Prepare(context, left);
+        response.Clear();
+        return FromGrpcStatus(impl_->stub->GetModel(&context, request, &response));
+      },
+      IsUnavailable));
   return FromWire(response);
 }
 
@@ -183,40 +203,35 @@ absl::StatusOr<RemoteSynthesisSummary> SynthesisClient::Synthesize(
                                   request.initial_states.data.end());
     for (uint8_t t : request.initial_terminal) states->add_terminal(t != 0);
   }
-  using Clock = std::chrono::steady_clock;
-  const Clock::time_point give_up = Clock::now() + deadline;
   StreamState state;
-  std::chrono::milliseconds backoff(100);
-  while (true) {
-    if (state.job >= 0) {  // resume where the interrupted stream was
-      wire.set_model(state.model);
-      wire.mutable_resume()->set_job(state.job);
-      wire.mutable_resume()->set_stream_offset(state.job_first);
-    }
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(give_up - Clock::now());
-    absl::StatusOr<RemoteSynthesisSummary> result =
-        impl_->Attempt(wire, request.num_transitions, on_batch, left, cancel, state);
-    // UNAVAILABLE: the coordinator went away (restart, crash, drain) or has no worker yet;
-    // CANCELLED that this client did not ask for: a coordinator shutting down can reset the
-    // stream before its status reaches the client. The stream is a deterministic function of
-    // its request, so it resumes where it was.
-    const bool interrupted =
-        !result.ok() && state.server_ended &&
-        (absl::IsUnavailable(result.status()) || absl::IsCancelled(result.status()));
-    if (!interrupted || (cancel != nullptr && cancel->load()) ||
-        Clock::now() + backoff >= give_up) {
-      return result;
-    }
-    spdlog::warn("synthesis stream interrupted after {} of {} transitions ({}); resuming in {} ms",
-                 state.received, request.num_transitions, result.status().ToString(),
-                 backoff.count());
-    for (auto until = Clock::now() + backoff; Clock::now() < until;) {
-      if (cancel != nullptr && cancel->load()) return absl::CancelledError("cancelled");
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    backoff = std::min<std::chrono::milliseconds>(backoff * 2, std::chrono::seconds(2));
-    ++state.resumes;
-  }
+  absl::StatusOr<RemoteSynthesisSummary> result = absl::UnknownError("no attempt was made");
+  const absl::Status end = RetryWithBackoff(
+      deadline, cancel,
+      [&](std::chrono::milliseconds left) {
+        if (state.job >= 0) {  // resume where the interrupted stream was
+          wire.set_model(state.model);
+          wire.mutable_resume()->set_job(state.job);
+          wire.mutable_resume()->set_stream_offset(state.job_first);
+        }
+        result = impl_->Attempt(wire, request.num_transitions, on_batch, left, cancel, state);
+        return result.status();
+      },
+      // UNAVAILABLE: the coordinator went away (restart, crash, drain) or has no worker yet;
+      // CANCELLED that this client did not ask for: a coordinator shutting down can reset the
+      // stream before its status reaches the client. The stream is a deterministic function of
+      // its request, so it resumes where it was.
+      [&](const absl::Status& status) {
+        return !status.ok() && state.server_ended &&
+               (absl::IsUnavailable(status) || absl::IsCancelled(status));
+      },
+      [&](const absl::Status& status, std::chrono::milliseconds wait) {
+        spdlog::warn(
+            "synthesis stream interrupted after {} of {} transitions ({}); resuming in {} ms",
+            state.received, request.num_transitions, status.ToString(), wait.count());
+        ++state.resumes;
+      });
+  if (!end.ok() && end != result.status()) return end;  // cancelled while waiting
+  return result;
 }
 
 absl::StatusOr<RemoteSynthesisSummary> SynthesisClient::Impl::Attempt(

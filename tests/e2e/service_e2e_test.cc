@@ -287,6 +287,16 @@ class ServiceE2eTest : public ::testing::Test {
     return batch.ok() ? *std::move(batch) : TransitionBatch{};
   }
 
+  // What local `rtdiff synthesize` gives for a SlowRequest (one thread, as the workers have).
+  TransitionBatch LocalSlow(const RemoteSynthesisRequest& request) {
+    return SynthesizeWithCli(
+        "slow",
+        {"--num-transitions", std::to_string(request.num_transitions), "--seed",
+         std::to_string(request.seed), "--steps", std::to_string(request.options.sampling_steps),
+         "--states-per-job", std::to_string(request.options.states_per_job), "--no-ood"},
+        /*remote=*/false);
+  }
+
   static RemoteSynthesisRequest SlowRequest(int64_t n, int64_t steps, int64_t states_per_job) {
     RemoteSynthesisRequest r;
     r.model = "slow";
@@ -382,11 +392,7 @@ TEST_F(ServiceE2eTest, KillNineOfAWorkerMidRequestStillGivesTheLocalOutput) {
   EXPECT_EQ(summary->transitions, request.num_transitions);
   EXPECT_EQ(summary->jobs, 6);
   EXPECT_GE(summary->jobs_retried, 1) << "the killed worker held a job";
-  const TransitionBatch local =
-      SynthesizeWithCli("slow",
-                        {"--num-transitions", std::to_string(request.num_transitions), "--seed",
-                         "11", "--steps", "24", "--states-per-job", "16", "--no-ood"},
-                        /*remote=*/false);
+  const TransitionBatch local = LocalSlow(request);
   // The stream's trajectory records count from the stream start, as the file's do.
   ExpectSameTransitions(got, local, "after kill -9");
   EXPECT_EQ(MetricValue(CoordinatorMetrics(), "rtdiff_workers_connected"), 1);
@@ -417,11 +423,7 @@ TEST_F(ServiceE2eTest, SigtermDrainsAWorkerItFinishesItsJobAndExitsZero) {
   const size_t drain = log.find("SIGTERM: draining");
   ASSERT_NE(drain, std::string::npos) << log;
   EXPECT_NE(log.find("every result sent; closing the stream", drain), std::string::npos) << log;
-  const TransitionBatch local =
-      SynthesizeWithCli("slow",
-                        {"--num-transitions", std::to_string(request.num_transitions), "--seed",
-                         "11", "--steps", "24", "--states-per-job", "16", "--no-ood"},
-                        /*remote=*/false);
+  const TransitionBatch local = LocalSlow(request);
   ExpectSameTransitions(got, local, "across a drain");
   EXPECT_TRUE(
       WaitFor([&] { return MetricValue(CoordinatorMetrics(), "rtdiff_workers_connected") == 1; }));
@@ -451,11 +453,7 @@ TEST_F(ServiceE2eTest, ADrainThatRunsOutHandsTheJobBackWithoutSpendingAnAttempt)
   EXPECT_LT(exit_seconds, 5.0);
   ASSERT_TRUE(result.has_value());
   ASSERT_TRUE(result->ok()) << result->status();
-  const TransitionBatch local =
-      SynthesizeWithCli("slow",
-                        {"--num-transitions", std::to_string(request.num_transitions), "--seed",
-                         "11", "--steps", "96", "--states-per-job", "16", "--no-ood"},
-                        /*remote=*/false);
+  const TransitionBatch local = LocalSlow(request);
   ExpectSameTransitions(**result, local, "after a job was handed back");
   EXPECT_GE(MetricValue(CoordinatorMetrics(), R"(rtdiff_jobs_total{status="lost"})"), 1);
 }
@@ -498,11 +496,7 @@ TEST_F(ServiceE2eTest, AStreamCutByACoordinatorSigkillResumesWithTheSameBytes) {
       << coordinator_->Stderr();
   EXPECT_EQ(summary->transitions, request.num_transitions);
   EXPECT_EQ(summary->jobs, 6);
-  const TransitionBatch local =
-      SynthesizeWithCli("slow",
-                        {"--num-transitions", std::to_string(request.num_transitions), "--seed",
-                         "11", "--steps", "24", "--states-per-job", "16", "--no-ood"},
-                        /*remote=*/false);
+  const TransitionBatch local = LocalSlow(request);
   ExpectSameTransitions(got, local, "across a coordinator SIGKILL");
   EXPECT_EQ(summary->trajectories, static_cast<int64_t>(local.trajectories.size()));
 }
@@ -524,11 +518,7 @@ TEST_F(ServiceE2eTest, ASigstoppedWorkerIsDroppedItsJobRerunAndItRejoinsAfterSig
       milliseconds(240000));
   ASSERT_TRUE(summary.ok()) << summary.status();
   EXPECT_GE(summary->jobs_retried, 1) << "the stopped worker held a job";
-  const TransitionBatch local =
-      SynthesizeWithCli("slow",
-                        {"--num-transitions", std::to_string(request.num_transitions), "--seed",
-                         "11", "--steps", "24", "--states-per-job", "16", "--no-ood"},
-                        /*remote=*/false);
+  const TransitionBatch local = LocalSlow(request);
   ExpectSameTransitions(got, local, "with a SIGSTOPped worker");
   EXPECT_EQ(MetricValue(CoordinatorMetrics(), "rtdiff_workers_connected"), 1);
   frozen.process->Signal(SIGCONT);  // its stream is gone: it reconnects and registers again
@@ -560,11 +550,7 @@ TEST_F(ServiceE2eTest, APartitionedWorkerIsDroppedAndRejoinsWhenThePartitionHeal
       milliseconds(240000));
   ASSERT_TRUE(summary.ok()) << summary.status();
   EXPECT_GE(summary->jobs_retried, 1) << "the far worker held a job when the link was cut";
-  const TransitionBatch local =
-      SynthesizeWithCli("slow",
-                        {"--num-transitions", std::to_string(request.num_transitions), "--seed",
-                         "11", "--steps", "24", "--states-per-job", "16", "--no-ood"},
-                        /*remote=*/false);
+  const TransitionBatch local = LocalSlow(request);
   ExpectSameTransitions(got, local, "across a partition");
   EXPECT_EQ(MetricValue(CoordinatorMetrics(), "rtdiff_workers_connected"), 1);
   ASSERT_TRUE(net->Heal());
@@ -585,11 +571,7 @@ TEST_F(ServiceE2eTest, TwentyPercentPacketLossOnAWorkersLinkStillGivesTheExactSt
   const RemoteSynthesisRequest request = SlowRequest(6 * 4096 - 100, 24, 16);
   auto got = client_->SynthesizeAll(request, milliseconds(240000));
   ASSERT_TRUE(got.ok()) << got.status();
-  const TransitionBatch local =
-      SynthesizeWithCli("slow",
-                        {"--num-transitions", std::to_string(request.num_transitions), "--seed",
-                         "11", "--steps", "24", "--states-per-job", "16", "--no-ood"},
-                        /*remote=*/false);
+  const TransitionBatch local = LocalSlow(request);
   ExpectSameTransitions(*got, local, "with 20% packet loss on a worker's link");
   // The lossy link carried work: the far worker finished jobs (or, dropped, had them re-run).
   EXPECT_TRUE(std::regex_search(far.process->Stderr(),
@@ -625,11 +607,7 @@ TEST_F(ServiceE2eTest, SigtermDrainsTheCoordinatorItsRunningStreamFinishesThenIt
   EXPECT_EQ(coordinator_->Wait(seconds(15)), 0) << coordinator_->Stderr();
   EXPECT_NE(coordinator_->Stderr().find("draining, 1 requests active"), std::string::npos)
       << coordinator_->Stderr();
-  const TransitionBatch local =
-      SynthesizeWithCli("slow",
-                        {"--num-transitions", std::to_string(request.num_transitions), "--seed",
-                         "11", "--steps", "24", "--states-per-job", "16", "--no-ood"},
-                        /*remote=*/false);
+  const TransitionBatch local = LocalSlow(request);
   ExpectSameTransitions(got, local, "across a coordinator drain");
 }
 
