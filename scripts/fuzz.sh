@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Builds the libFuzzer targets of tests/fuzz with clang 14 + AddressSanitizer (torch-free parts
-# only) and runs each on a copy of its committed corpus for RTDIFF_FUZZ_SECONDS (default 30).
+# Builds the libFuzzer targets of tests/fuzz with clang 14 + AddressSanitizer and runs each on a
+# copy of its committed corpus for RTDIFF_FUZZ_SECONDS (default 30).
 # Any crash, leak, sanitizer report or timeout fails; the input that did it is left in
 # <build_dir>/crashes/ and named in the output.
 #
@@ -9,7 +9,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 BUILD_DIR="${1:-build-fuzz}"
 SECONDS_EACH="${RTDIFF_FUZZ_SECONDS:-30}"
-TARGETS=(fuzz_documents fuzz_checkpoint_manifest fuzz_synthesize_request fuzz_worker_result)
+TARGETS=(fuzz_documents fuzz_checkpoint_manifest fuzz_synthesize_request fuzz_worker_result
+  fuzz_ood_detector fuzz_d4rl_file)
 mkdir -p "$BUILD_DIR"
 cmake -S . -B "$BUILD_DIR" -DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_C_COMPILER=clang-14 \
   -DCMAKE_BUILD_TYPE=RelWithDebInfo -DRTDIFF_BUILD_TESTS=OFF -DRTDIFF_FUZZ=ON \

@@ -295,7 +295,7 @@ void JobScheduler::Advance(Request& r, Effects& fx) {
            fx);
     }
   }
-  PublishQueueDepth();
+  PublishGauges();
 }
 
 bool JobScheduler::MayCreateJob(const Request& r) const {
@@ -402,7 +402,7 @@ void JobScheduler::CancelJobs(Request& r, Effects& fx) {
   r.unfinished_jobs = 0;
   r.queued_jobs = 0;
   r.done_rows = 0;
-  PublishQueueDepth();
+  PublishGauges();
 }
 
 void JobScheduler::Retry(Request& r, Job& job, const absl::Status& why, Effects& fx, bool failed) {
@@ -420,7 +420,7 @@ void JobScheduler::Retry(Request& r, Job& job, const absl::Status& why, Effects&
   job.result = TransitionBatch();
   r.summary.set_jobs_retried(r.summary.jobs_retried() + 1);
   if (options_.metrics != nullptr) options_.metrics->JobRetried();
-  PublishQueueDepth();
+  PublishGauges();
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -479,7 +479,7 @@ void JobScheduler::AssignJobs(Effects& fx) {
     if (best == nullptr) break;
     StartAttempt(*request, *job, best_session, *best, fx);
   }
-  PublishQueueDepth();
+  PublishGauges();
 }
 
 void JobScheduler::StartAttempt(Request& r, Job& job, WorkerSession session, Worker& worker,
@@ -537,7 +537,7 @@ JobScheduler::Job* JobScheduler::LiveAttempt(WorkerSession session, const std::s
   return &r.jobs.at(it->second.job);
 }
 
-void JobScheduler::PublishQueueDepth() {
+void JobScheduler::PublishGauges() {
   if (options_.metrics == nullptr) return;
   // Retries waiting for a slot, and one per request that would start a new job if it had one.
   int64_t queued = 0;
@@ -545,6 +545,7 @@ void JobScheduler::PublishQueueDepth() {
     queued += r.queued_jobs > 0 ? r.queued_jobs : MayCreateJob(r);
   }
   options_.metrics->SetQueueDepth(queued);
+  options_.metrics->SetActiveRequests(static_cast<int64_t>(requests_.size()));
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -297,7 +297,7 @@ class JobScheduler {
   bool MayCreateJob(const Request& r) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Changes `r`'s reservation by `delta` bytes (and the total).
   void Reserve(Request& r, int64_t delta) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  void PublishQueueDepth() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void PublishGauges() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // An abandoned attempt of `session` ended on the worker: its slot is free again.
   void ForgetAbandoned(WorkerSession session, const std::string& attempt_id)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);

@@ -61,6 +61,12 @@ struct CoordinatorMetrics::Impl {
                                        .Help("Jobs waiting for a free worker slot")
                                        .Register(*registry)
                                        .Add({});
+  prometheus::Gauge& active_requests =
+      prometheus::BuildGauge()
+          .Name("rtdiff_requests_active")
+          .Help("Synthesize calls admitted and not yet ended (what --max-requests caps)")
+          .Register(*registry)
+          .Add({});
   prometheus::Gauge& buffered_bytes =
       prometheus::BuildGauge()
           .Name("rtdiff_buffered_bytes")
@@ -164,6 +170,10 @@ void CoordinatorMetrics::SetBufferedBytes(int64_t bytes) {
 
 void CoordinatorMetrics::SetQueueDepth(int64_t jobs) {
   impl_->queue_depth.Set(static_cast<double>(jobs));
+}
+
+void CoordinatorMetrics::SetActiveRequests(int64_t requests) {
+  impl_->active_requests.Set(static_cast<double>(requests));
 }
 
 void CoordinatorMetrics::TrajectoryDelivered(int64_t kept_length) {

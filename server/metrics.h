@@ -11,6 +11,8 @@
 //                                           retryable failure
 //   rtdiff_workers_connected                gauge
 //   rtdiff_queue_depth                      gauge: jobs waiting for a free worker slot
+//   rtdiff_requests_active                  gauge: Synthesize calls admitted and not yet ended
+//                                           (what `--max-requests` caps)
 //   rtdiff_trajectory_length                histogram of the kept length of every delivered
 //                                           trajectory
 //   rtdiff_sampler_steps_total              Heun steps reported by completed jobs
@@ -57,6 +59,7 @@ class CoordinatorMetrics {
   void JobRetried();
   void SetWorkersConnected(int64_t workers);
   void SetQueueDepth(int64_t jobs);
+  void SetActiveRequests(int64_t requests);
   void SetBufferedBytes(int64_t bytes);
   void TrajectoryDelivered(int64_t kept_length);
   void SamplerSteps(int64_t steps);

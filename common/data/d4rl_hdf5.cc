@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "common/base/status_macros.h"
 
@@ -131,9 +132,15 @@ struct KeySpec {
 
 class FileReader {
  public:
-  // `current_key` receives the key being worked on, for messages about HDF5 exceptions.
-  FileReader(const std::string& path, H5::H5File& file, std::string* current_key)
-      : path_(path), file_(file), current_key_(*current_key) {}
+  // `current_key` receives the key being worked on, for messages about HDF5 exceptions; the
+  // arrays read (and their conversion buffers) may take at most `budget_bytes` in total.
+  FileReader(const std::string& path, H5::H5File& file, std::string* current_key,
+             int64_t budget_bytes)
+      : path_(path),
+        file_(file),
+        current_key_(*current_key),
+        budget_left_(budget_bytes),
+        budget_(budget_bytes) {}
 
   // Opens `spec.key`. Returns nullopt if the key is absent and not required.
   absl::StatusOr<std::optional<H5::DataSet>> Open(const KeySpec& spec, bool required) {
@@ -170,7 +177,7 @@ class FileReader {
     }
     int64_t rows = 0;
     int64_t cols = 0;
-    RTDIFF_RETURN_IF_ERROR(CheckShape(spec, ds, &rows, &cols));
+    RTDIFF_RETURN_IF_ERROR(CheckShape(spec, ds, sizeof(float), &rows, &cols));
     *out = FloatMatrix(rows, cols);
     if (!out->data.empty()) ds.read(out->data.data(), H5::PredType::NATIVE_FLOAT);
     return absl::OkStatus();
@@ -191,10 +198,12 @@ class FileReader {
     current_key_ = spec.key;
     int64_t rows = 0;
     int64_t cols = 0;
-    RTDIFF_RETURN_IF_ERROR(CheckShape(spec, ds, &rows, &cols));
+    const H5T_class_t cls = ds.getTypeClass();
+    // int64 values, a float64 buffer for float storage, and the uint8 flags kept.
+    const int64_t bytes_per_row = 8 + (cls == H5T_FLOAT ? 8 : 0) + 1;
+    RTDIFF_RETURN_IF_ERROR(CheckShape(spec, ds, bytes_per_row, &rows, &cols));
     const size_t n = static_cast<size_t>(rows);
     std::vector<int64_t> values(n, 0);
-    const H5T_class_t cls = ds.getTypeClass();
     if (cls == H5T_INTEGER) {
       if (n > 0) ds.read(values.data(), H5::PredType::NATIVE_INT64);
     } else if (cls == H5T_FLOAT) {
@@ -235,9 +244,10 @@ class FileReader {
                                                    spec.expected));
   }
 
-  // Checks rank/shape against `spec` and the element count against kMaxElements.
-  absl::Status CheckShape(const KeySpec& spec, const H5::DataSet& ds, int64_t* rows,
-                          int64_t* cols) const {
+  // Checks rank/shape against `spec`, the element count against kMaxElements, and charges
+  // elements × `bytes_per_element` to the read budget.
+  absl::Status CheckShape(const KeySpec& spec, const H5::DataSet& ds, int64_t bytes_per_element,
+                          int64_t* rows, int64_t* cols) {
     const H5::DataSpace space = ds.getSpace();
     if (space.getSimpleExtentType() == H5S_NULL) {
       return absl::InvalidArgumentError(absl::StrCat(path_, ": key '", spec.key,
@@ -266,6 +276,15 @@ class FileReader {
                                                        got, ", more than ", kMaxElements,
                                                        " elements"));
     }
+    // r·c ≤ 2^32 and bytes_per_element ≤ 17: no overflow.
+    const int64_t bytes = static_cast<int64_t>(r * c) * bytes_per_element;
+    if (bytes > budget_left_) {
+      return absl::ResourceExhaustedError(
+          absl::StrCat(path_, ": key '", spec.key, "' has shape ", got, " (", MiB(bytes),
+                       " MiB to read), past the read budget of ", MiB(budget_), " MiB (",
+                       MiB(budget_ - budget_left_), " MiB taken by the keys before it)"));
+    }
+    budget_left_ -= bytes;
     *rows = static_cast<int64_t>(r);
     *cols = spec.shape == Shape::kMatrix ? static_cast<int64_t>(c) : 1;
     return absl::OkStatus();
@@ -341,9 +360,15 @@ class FileReader {
     return absl::OkStatus();
   }
 
+  static std::string MiB(int64_t bytes) {
+    return absl::StrFormat("%.1f", static_cast<double>(bytes) / (1 << 20));
+  }
+
   const std::string& path_;
   H5::H5File& file_;
   std::string& current_key_;
+  int64_t budget_left_;
+  const int64_t budget_;
 };
 
 constexpr KeySpec kObservations{"observations", Shape::kMatrix, "[N, obs_dim]"};
@@ -428,7 +453,7 @@ std::string ReadEnvNameAttribute(H5::H5File& file) {
   return value;
 }
 
-absl::StatusOr<Dataset> ReadLocked(const std::string& path) {
+absl::StatusOr<Dataset> ReadLocked(const std::string& path, int64_t max_bytes) {
   RTDIFF_RETURN_IF_ERROR(CheckReadablePath(path));
   ScopedSilenceHdf5 silence;
   bool opened = false;
@@ -441,7 +466,7 @@ absl::StatusOr<Dataset> ReadLocked(const std::string& path) {
     H5::H5File file(path, H5F_ACC_RDONLY);
     opened = true;
     Dataset d;
-    FileReader reader(path, file, &key);
+    FileReader reader(path, file, &key, max_bytes);
     RTDIFF_RETURN_IF_ERROR(ReadAllKeys(reader, &d));
     key = "env_name";
     d.env_name = ReadEnvNameAttribute(file);
@@ -702,9 +727,13 @@ absl::Status WriteLocked(const std::string& path, const Dataset& dataset,
 
 }  // namespace
 
-absl::StatusOr<Dataset> ReadD4rlFile(const std::string& path) {
+absl::StatusOr<Dataset> ReadD4rlFile(const std::string& path, int64_t max_bytes) {
+  if (max_bytes <= 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": read budget ", max_bytes, " bytes, expected > 0"));
+  }
   std::lock_guard<std::mutex> lock(Hdf5Mutex());
-  return ReadLocked(path);
+  return ReadLocked(path, max_bytes);
 }
 
 absl::Status WriteD4rlFile(const std::string& path, const Dataset& dataset) {
@@ -719,7 +748,7 @@ absl::Status WriteD4rlFile(const std::string& path, const Dataset& dataset,
 }
 
 absl::StatusOr<AuxiliaryArray> ReadAuxiliaryArray(const std::string& path, const std::string& key,
-                                                  AuxiliaryArray::Type type) {
+                                                  AuxiliaryArray::Type type, int64_t max_bytes) {
   std::lock_guard<std::mutex> lock(Hdf5Mutex());
   RTDIFF_RETURN_IF_ERROR(CheckReadablePath(path));
   ScopedSilenceHdf5 silence;
@@ -744,6 +773,12 @@ absl::StatusOr<AuxiliaryArray> ReadAuxiliaryArray(const std::string& path, const
     }
     hsize_t n = 0;
     space.getSimpleExtentDims(&n);
+    const uint64_t element_bytes = type == AuxiliaryArray::Type::kInt64 ? 8 : 4;
+    if (n > static_cast<uint64_t>(max_bytes) / element_bytes) {
+      return absl::ResourceExhaustedError(absl::StrCat(path, ": key '", key, "' has ", n,
+                                                       " elements, past the read budget of ",
+                                                       max_bytes, " bytes"));
+    }
     AuxiliaryArray out;
     out.key = key;
     out.type = type;

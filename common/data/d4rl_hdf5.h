@@ -31,7 +31,13 @@
 
 namespace rtdiff {
 
-// Reads the D4RL file at `path`.
+// What a read may allocate by default: 8 GiB, ~8x the largest D4RL locomotion/maze file.
+inline constexpr int64_t kDefaultHdf5ReadBudgetBytes = int64_t{8} << 30;
+
+// Reads the D4RL file at `path`, allocating at most `max_bytes` for its arrays and their
+// conversion buffers (4 bytes per float element, 9–17 per flag). The shapes are checked against
+// the budget before each array is allocated, so a small file that declares a huge compressed
+// array (a "gzip bomb") is refused without reading it.
 //
 // Float arrays may be stored with any HDF5 float or integer type (e.g. float64); they are
 // converted to float32 by HDF5. terminals/timeouts may be h5py bools (an HDF5 enum
@@ -44,8 +50,13 @@ namespace rtdiff {
 // Codes: NotFound if `path` does not exist; InvalidArgument if it cannot be opened, is not an
 // HDF5 file, is truncated or corrupt, lacks a required key, or holds a key of the wrong kind
 // (group vs. dataset), type, rank or length, a non-finite float, a flag other than 0/1, or no
-// rows; ResourceExhausted if an array does not fit in memory; Internal for unexpected errors.
-[[nodiscard]] absl::StatusOr<Dataset> ReadD4rlFile(const std::string& path);
+// rows, or `max_bytes` ≤ 0; ResourceExhausted naming the key if the arrays pass `max_bytes` (or
+// more than 2^32 elements in one array) or do not fit in memory; Internal for unexpected errors.
+//
+// libhdf5 itself is not hardened against hostile files (it has a history of CVEs on crafted
+// files): read only files you trust; the budget bounds memory, not libhdf5's parser.
+[[nodiscard]] absl::StatusOr<Dataset> ReadD4rlFile(const std::string& path,
+                                                   int64_t max_bytes = kDefaultHdf5ReadBudgetBytes);
 
 // Writes `dataset` to `path` in the D4RL layout, replacing any existing file.
 //
@@ -80,10 +91,11 @@ struct AuxiliaryArray {
                                          const std::vector<AuxiliaryArray>& auxiliary);
 
 // Reads one 1-D auxiliary array (float32 or int64 storage, returned as `type` says). NOT_FOUND
-// naming the file and key when it is absent; INVALID_ARGUMENT when it is not 1-D numeric.
-[[nodiscard]] absl::StatusOr<AuxiliaryArray> ReadAuxiliaryArray(const std::string& path,
-                                                                const std::string& key,
-                                                                AuxiliaryArray::Type type);
+// naming the file and key when it is absent; INVALID_ARGUMENT when it is not 1-D numeric;
+// RESOURCE_EXHAUSTED when it would take more than `max_bytes`.
+[[nodiscard]] absl::StatusOr<AuxiliaryArray> ReadAuxiliaryArray(
+    const std::string& path, const std::string& key, AuxiliaryArray::Type type,
+    int64_t max_bytes = kDefaultHdf5ReadBudgetBytes);
 
 }  // namespace rtdiff
 

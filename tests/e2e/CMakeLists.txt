@@ -18,3 +18,9 @@ target_compile_definitions(transport_security_test PRIVATE
   RTDIFF_CLI_BINARY="$<TARGET_FILE:rtdiff>"
   RTDIFF_COORDINATOR_BINARY="$<TARGET_FILE:rtdiff-coordinator>"
   RTDIFF_WORKER_BINARY="$<TARGET_FILE:rtdiff-worker>")
+
+# Per-client connection limits (deploy/connlimit.sh, netfilter connlimit) in a network namespace.
+add_test(NAME ConnectionLimitPerClient
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/connlimit_test.sh $<TARGET_FILE:rtdiff-coordinator>)
+set_tests_properties(ConnectionLimitPerClient PROPERTIES LABELS "e2e" SKIP_RETURN_CODE 77
+  TIMEOUT 120)

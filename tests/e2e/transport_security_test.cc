@@ -70,6 +70,7 @@ ProcessRun RunToEnd(const std::string& binary, const std::vector<std::string>& a
 
 constexpr char kTrainerToken[] = "trainer-0123456789abcdef";
 constexpr char kAnalystToken[] = "analyst-fedcba9876543210";
+constexpr char kFloodToken[] = "flood-00112233445566778899";
 
 class TransportSecurityTest : public ::testing::Test {
  protected:
@@ -91,7 +92,8 @@ class TransportSecurityTest : public ::testing::Test {
     // Two clients: trainer may read tiny, one call at a time; analyst may read other.
     std::ofstream(Path("tokens")) << "# clients\n"
                                   << "trainer " << kTrainerToken << " models=tiny quota=1\n"
-                                  << "analyst " << kAnalystToken << " models=other quota=2\n";
+                                  << "analyst " << kAnalystToken << " models=other quota=2\n"
+                                  << "flood " << kFloodToken << " models=tiny quota=8\n";
     std::ofstream(Path("trainer.token")) << kTrainerToken << "\n";
     std::ofstream(Path("analyst.token")) << kAnalystToken;
     std::ofstream(Path("wrong.token")) << "not-a-token-of-this-coordinator";
@@ -468,6 +470,56 @@ TEST_F(TransportSecurityTest, ClientsNeedAValidTokenForTheirModelsAndStayWithinT
       Path("cli-token.log"));
   EXPECT_EQ(cli.code, 0) << cli.output;
   EXPECT_TRUE(fs::exists(Path("cli.hdf5")));
+}
+
+// The attack of issue 13: 64 clients open Synthesize calls for a million transitions each and
+// never read. They share one token (quota 8): 8 calls are admitted and held, 56 are refused, and a
+// 65th client with its own token is still served its exact N while all 64 are open.
+TEST_F(TransportSecurityTest, SixtyFourClientsThatNeverReadDoNotLockOutASixtyFifth) {
+  std::vector<std::string> flags = TlsFlags("ca", "coordinator");
+  flags.insert(flags.end(), {"--auth-tokens", Path("tokens"), "--request-buffer-mb", "4"});
+  StartCoordinator(flags, "flood");
+  ChildProcess& worker = StartWorker(TlsFlags("ca", "worker-w1"), "flood");
+  ASSERT_NE(worker.ReadLineStartingWith("rtdiff-worker", seconds(30)), "") << worker.Stderr();
+
+  grpc::SslCredentialsOptions ssl;
+  ssl.pem_root_certs = Slurp(Path("ca/ca.pem"));
+  struct Flooder {
+    std::unique_ptr<v1::SynthesisService::Stub> stub;
+    grpc::ClientContext context;
+    std::unique_ptr<grpc::ClientReader<v1::SynthesizeResponse>> reader;
+  };
+  std::vector<std::unique_ptr<Flooder>> flood;
+  v1::SynthesizeRequest big;
+  big.set_model("tiny");
+  big.set_num_transitions(1000000);
+  big.mutable_options()->set_ood_truncation(false);
+  big.mutable_options()->set_sampling_steps(4);
+  for (int i = 0; i < 64; ++i) {
+    grpc::ChannelArguments own_connection;  // a channel of its own: 64 TCP connections
+    own_connection.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+    auto f = std::make_unique<Flooder>();
+    f->stub = v1::SynthesisService::NewStub(
+        grpc::CreateCustomChannel(target_, grpc::SslCredentials(ssl), own_connection));
+    f->context.AddMetadata("authorization", std::string("Bearer ") + kFloodToken);
+    f->context.set_deadline(std::chrono::system_clock::now() + seconds(120));
+    f->reader = f->stub->Synthesize(&f->context, big);
+    flood.push_back(std::move(f));
+  }
+  EXPECT_TRUE(testing::WaitFor([&] {
+    return Sample(Metrics(), R"(rtdiff_requests_total{status="RESOURCE_EXHAUSTED"})") >= 56;
+  })) << Metrics();
+  EXPECT_EQ(Sample(Metrics(), "rtdiff_requests_active"), 8) << Metrics();
+
+  auto trainer =
+      SynthesisClient::Create(target_, Transport("ca", "client-trainer"), Path("trainer.token"));
+  ASSERT_TRUE(trainer.ok()) << trainer.status();
+  auto served = (*trainer)->SynthesizeAll(Request(300), seconds(60));
+  ASSERT_TRUE(served.ok()) << served.status();
+  EXPECT_EQ(served->size(), 300);
+  EXPECT_EQ(Sample(Metrics(), "rtdiff_requests_active"), 8) << "the held calls are still open";
+  for (auto& f : flood) f->context.TryCancel();
+  for (auto& f : flood) (void)f->reader->Finish();
 }
 
 TEST_F(TransportSecurityTest, TheHealthPortAnswersWithoutCredentialsAndServesNothingElse) {

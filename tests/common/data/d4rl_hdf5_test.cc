@@ -729,6 +729,51 @@ TEST_F(D4rlHdf5Test, ZeroRowsAreRejected) {
   EXPECT_TRUE(HasError(ReadD4rlFile(path), kInvalid, {path, "key 'observations' is empty"}));
 }
 
+// Bytes the valid 20-row file costs to read: 4 per float (obs 4, next_obs 4, actions 2, rewards
+// 1, goal 2, qpos 2, qvel 2 columns) and 9 per bool flag (int64 values + the uint8 kept), twice.
+constexpr int64_t kValidFileReadBytes = kRows * 4 * (4 + 4 + 2 + 1 + 2 + 2 + 2) + kRows * 9 * 2;
+
+TEST_F(D4rlHdf5Test, TheReadBudgetIsExactAndNamesTheKeyThatPassesIt) {
+  const std::string path = WriteValidFile();
+  EXPECT_TRUE(ReadD4rlFile(path, kValidFileReadBytes).ok());
+  // One byte less: every key but the last (infos/qvel) still fits.
+  EXPECT_TRUE(HasError(ReadD4rlFile(path, kValidFileReadBytes - 1),
+                       absl::StatusCode::kResourceExhausted,
+                       {path, "key 'infos/qvel'", "past the read budget"}));
+  EXPECT_TRUE(HasError(ReadD4rlFile(path, 100), absl::StatusCode::kResourceExhausted,
+                       {path, "key 'observations' has shape [20, 4]", "past the read budget"}));
+  EXPECT_TRUE(HasError(ReadD4rlFile(path, 0), kInvalid, {path, "read budget 0 bytes"}));
+}
+
+TEST_F(D4rlHdf5Test, ACompressedArrayDeclaringGigabytesIsRefusedBeforeAllocating) {
+  // A few-KiB file whose chunked, never-written observations declare 12 GiB of float32: a read
+  // would allocate (and decompress fill values into) all of it. The default budget refuses it.
+  const std::string path = WriteValidFile();
+  ReplaceKey(path, "observations", [](H5::H5File& f) {
+    const hsize_t dims[2] = {hsize_t{1} << 30, 3};
+    const hsize_t chunk[2] = {1 << 16, 3};
+    H5::DSetCreatPropList props;
+    props.setChunk(2, chunk);
+    props.setDeflate(9);
+    f.createDataSet("observations", H5::PredType::NATIVE_FLOAT, H5::DataSpace(2, dims), props);
+  });
+  ASSERT_LT(fs::file_size(path), 64 * 1024);
+  EXPECT_TRUE(HasError(ReadD4rlFile(path), absl::StatusCode::kResourceExhausted,
+                       {path, "key 'observations' has shape [1073741824, 3]", "12288.0 MiB",
+                        "past the read budget of 8192.0 MiB"}));
+}
+
+TEST_F(D4rlHdf5Test, AnAuxiliaryArrayPastTheBudgetIsRefused) {
+  const std::string path = Path("aux.hdf5");
+  AuxiliaryArray lengths{"trajectories/length", AuxiliaryArray::Type::kInt64, {}, {3, 4, 5}};
+  ASSERT_TRUE(WriteD4rlFile(path, MakeDataset(kRows), {lengths}).ok());
+  EXPECT_TRUE(ReadAuxiliaryArray(path, lengths.key, AuxiliaryArray::Type::kInt64, 24).ok());
+  const absl::Status s =
+      ReadAuxiliaryArray(path, lengths.key, AuxiliaryArray::Type::kInt64, 23).status();
+  EXPECT_TRUE(HasError(s, absl::StatusCode::kResourceExhausted,
+                       {path, "key 'trajectories/length' has 3 elements", "read budget of 23"}));
+}
+
 TEST_F(D4rlHdf5Test, ZeroColumnsAreRejected) {
   const std::string path = WriteValidFile();
   ReplaceKey(path, "actions", [](H5::H5File& f) { CreateFloats(f, "actions", {kRows, 0}, {}); });

@@ -1,14 +1,21 @@
 #include "common/runtime/metrics_http_server.h"
 
 #include <arpa/inet.h>
+#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <netinet/in.h>
+#include <sys/resource.h>
 #include <sys/socket.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
 #include <chrono>
+#include <csignal>
+#include <filesystem>
+#include <fstream>
 #include <functional>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -110,6 +117,70 @@ TEST(MetricsHttpServerTest, AConnectionThatSendsNothingIsClosedAfterTheRequestTi
   EXPECT_GT(seconds, 1.5);
   EXPECT_LT(seconds, 6);
   ::close(fd);
+}
+
+// utime + stime of process `pid` in seconds, from /proc/pid/stat.
+double CpuSecondsOf(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
+  std::string stat((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::istringstream fields(stat.substr(stat.rfind(')') + 2));  // after "pid (comm) "
+  std::string field;
+  double ticks = 0;
+  for (int i = 3; fields >> field && i <= 15; ++i) {
+    if (i == 14 || i == 15) ticks += std::stod(field);  // utime, stime
+  }
+  return ticks / static_cast<double>(::sysconf(_SC_CLK_TCK));
+}
+
+// A server out of file descriptors (EMFILE on accept) waits instead of spinning on the listen
+// socket it cannot drain, and serves again once descriptors are free. The server runs in a child
+// process whose descriptor limit leaves room for two connections.
+TEST(MetricsHttpServerTest, OutOfDescriptorsItPausesInsteadOfSpinningAndRecovers) {
+  int port_pipe[2];
+  ASSERT_EQ(::pipe(port_pipe), 0);
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    auto server = MetricsHttpServer::Start("127.0.0.1:0", [] { return std::string("up 1\n"); });
+    if (!server.ok()) ::_exit(2);
+    // Fill every free descriptor number up to the highest one in use, then allow two more.
+    int highest = 0;
+    for (const auto& e : std::filesystem::directory_iterator("/proc/self/fd")) {
+      highest = std::max(highest, std::stoi(e.path().filename().string()));
+    }
+    int filler = -1;
+    while ((filler = ::open("/dev/null", O_RDONLY)) >= 0 && filler < highest) {
+    }
+    if (filler < 0) ::_exit(3);
+    const rlimit limit{static_cast<rlim_t>(filler + 3), static_cast<rlim_t>(filler + 3)};
+    if (::setrlimit(RLIMIT_NOFILE, &limit) != 0) ::_exit(3);
+    const int port = (*server)->port();
+    if (::write(port_pipe[1], &port, sizeof(port)) != sizeof(port)) ::_exit(4);
+    for (;;) ::pause();  // the parent kills it
+  }
+  ::close(port_pipe[1]);
+  int port = 0;
+  ASSERT_EQ(::read(port_pipe[0], &port, sizeof(port)), static_cast<ssize_t>(sizeof(port)));
+  ::close(port_pipe[0]);
+
+  std::vector<int> idle;
+  for (int i = 0; i < 12; ++i) idle.push_back(Connect(port));  // ~2 accepted, the rest: EMFILE
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const double cpu_before = CpuSecondsOf(child);
+  std::this_thread::sleep_for(std::chrono::seconds(1));
+  const double cpu = CpuSecondsOf(child) - cpu_before;
+  // Spinning on accept costs ~1 CPU second per second; pausing 100 ms between tries, ~nothing.
+  EXPECT_LT(cpu, 0.2) << "the server spun on accept while out of descriptors";
+
+  for (int fd : idle) ::close(fd);
+  std::string response;
+  const double seconds =
+      SecondsOf([&] { response = Exchange(port, "GET /metrics HTTP/1.1\r\n\r\n"); });
+  EXPECT_NE(response.find("up 1"), std::string::npos) << response;
+  EXPECT_LT(seconds, 3) << "it did not serve again once the idle connections were gone";
+  ::kill(child, SIGKILL);
+  int status = 0;
+  ::waitpid(child, &status, 0);
 }
 
 TEST(MetricsHttpServerTest, AnAddressItCannotUseIsNamed) {
