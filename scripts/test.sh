@@ -3,9 +3,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # The network-fault e2e tests (tests/e2e/service_e2e_test.cc, LinkedNamespace) need ip and
-# iptables; they run as root, as on these machines.
+# iptables; they run as root, as on these machines. The Python suites (tests/python) need pytest.
 missing=()
-for pkg in iproute2 iptables; do
+for pkg in iproute2 iptables python3-pytest; do
   dpkg-query -W -f='${Status}' "$pkg" 2> /dev/null | grep -q "install ok installed" ||
     missing+=("$pkg")
 done

@@ -17,3 +17,9 @@ add_test(NAME FaultSoakShort
           ${CMAKE_CURRENT_BINARY_DIR}/fault_soak)
 set_tests_properties(FaultSoakShort PROPERTIES LABELS slow ENVIRONMENT RTDIFF_SOAK_SEED=11
   TIMEOUT 600)
+
+# The Python client's suites (tests/python, Debian's pytest) against a real coordinator and
+# worker; needs the rtdiff_python target (client/python) and the three binaries.
+add_test(NAME PythonClient
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/python/run_pytest.sh ${PROJECT_BINARY_DIR})
+set_tests_properties(PythonClient PROPERTIES LABELS "e2e" TIMEOUT 600)

@@ -1,0 +1,185 @@
+"""rtdiff.Client against a real coordinator and worker (conftest.py)."""
+import subprocess
+
+import grpc
+import h5py
+import numpy as np
+import pytest
+
+import rtdiff
+from conftest import PYTHON_DIR, rtdiff_cli
+
+FAST = dict(sampling_steps=4)
+
+
+def test_list_and_get_model_describe_the_checkpoint(service):
+    with rtdiff.Client(service.target) as client:
+        models = client.list_models()
+        assert [m.ref for m in models] == ["tiny@1"]
+        m = client.get_model("tiny")
+        assert (m.name, m.version, m.env_name, m.direction) == ("tiny", "1", "maze2d-umaze",
+                                                                "reverse")
+        assert (m.horizon, m.obs_dim, m.action_dim, m.has_ood_detector) == (8, 4, 2, True)
+        assert len(m.digest) == 64 and m == models[0]
+
+
+def test_the_stream_is_exactly_n_rows_bit_identical_to_the_cli(service, workdir):
+    n, seed = 3000, 7
+    with rtdiff.Client(service.target) as client:
+        stream = client.synthesize("tiny", n, seed=seed, **FAST)
+        assert len(stream) == n and stream.total == n
+        rows = 0
+        for batch in stream:
+            assert set(batch) == set(rtdiff.BATCH_KEYS)
+            assert batch["observations"].dtype == np.float32
+            assert batch["terminals"].dtype == np.bool_
+            rows += len(batch["rewards"])
+        assert rows == n
+        assert stream.summary.transitions == n and stream.summary.model == "tiny@1"
+        assert stream.summary.trajectories == len(stream.trajectories) > 0
+        got = client.synthesize("tiny", n, seed=seed, **FAST).to_numpy()
+    out = workdir / "cli.hdf5"
+    rtdiff_cli("synthesize", "--server", service.target, "--model", "tiny", "--num-transitions",
+               n, "--seed", seed, "--steps", 4, "--out", out)
+    with h5py.File(out, "r") as f:
+        for key in rtdiff.BATCH_KEYS:
+            want = f[key][()]
+            assert got[key].shape == want.shape, key
+            assert np.array_equal(got[key], want.astype(got[key].dtype)), key
+            if got[key].dtype == np.float32:  # bit for bit
+                assert got[key].tobytes() == want.astype(np.float32).tobytes(), key
+
+
+def test_cancel_frees_the_request_on_the_server(service):
+    cancelled = service.metric('rtdiff_requests_total{status="CANCELLED"}')
+    with rtdiff.Client(service.target) as client:
+        stream = client.synthesize("tiny", 5_000_000, seed=1, **FAST)
+        batches = iter(stream)
+        next(batches)
+        assert service.metric("rtdiff_requests_active") == 1
+        stream.cancel()
+        assert list(batches) == []  # the iteration ends; no summary
+        assert stream.summary is None
+    assert service.wait_metric('rtdiff_requests_total{status="CANCELLED"}',
+                               lambda v: v == cancelled + 1), service.metrics()
+    assert service.wait_metric("rtdiff_requests_active", lambda v: v == 0)
+
+
+def test_leaving_a_with_block_cancels_the_call(service):
+    cancelled = service.metric('rtdiff_requests_total{status="CANCELLED"}')
+    with rtdiff.Client(service.target) as client:
+        with client.synthesize("tiny", 5_000_000, seed=2, **FAST) as stream:
+            for _ in stream:
+                break
+    assert service.wait_metric('rtdiff_requests_total{status="CANCELLED"}',
+                               lambda v: v == cancelled + 1), service.metrics()
+    assert service.wait_metric("rtdiff_requests_active", lambda v: v == 0)
+
+
+def test_ctrl_c_cancels_the_call(service, tmp_path):
+    """SIGINT in a process reading a stream: KeyboardInterrupt, and the server forgets the call."""
+    cancelled = service.metric('rtdiff_requests_total{status="CANCELLED"}')
+    script = tmp_path / "reader.py"
+    script.write_text(
+        "import sys, rtdiff\n"
+        "sys.stdout.reconfigure(line_buffering=True)\n"
+        "client = rtdiff.Client(sys.argv[1])\n"
+        "try:\n"
+        "    for i, b in enumerate(client.synthesize('tiny', 5_000_000, seed=3, sampling_steps=4)):\n"
+        "        if i == 0: print('reading')\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted')\n")
+    env = {"PYTHONPATH": PYTHON_DIR}
+    proc = subprocess.Popen(["/usr/bin/python3", str(script), service.target],
+                            stdout=subprocess.PIPE, text=True, env=env)
+    assert proc.stdout.readline().strip() == "reading"
+    proc.send_signal(2)
+    assert proc.stdout.readline().strip() == "interrupted"
+    assert proc.wait(20) == 0
+    assert service.wait_metric('rtdiff_requests_total{status="CANCELLED"}',
+                               lambda v: v == cancelled + 1), service.metrics()
+
+
+def test_errors_carry_the_grpc_code_and_the_servers_message(service):
+    with rtdiff.Client(service.target) as client:
+        with pytest.raises(rtdiff.RtdiffError) as e:
+            client.get_model("no-such-model")
+        assert e.value.code == grpc.StatusCode.NOT_FOUND
+        assert "no-such-model" in e.value.details
+        with pytest.raises(rtdiff.RtdiffError) as e:
+            list(client.synthesize("no-such-model", 10))
+        assert e.value.code == grpc.StatusCode.NOT_FOUND and "no-such-model" in str(e.value)
+        with pytest.raises(rtdiff.RtdiffError) as e:
+            list(client.synthesize("tiny", 10, noises_per_state=0))
+        assert e.value.code == grpc.StatusCode.INVALID_ARGUMENT
+        assert "noises_per_state" in e.value.details
+        with pytest.raises(rtdiff.RtdiffError) as e:
+            list(client.synthesize("tiny", 0))
+        assert e.value.code == grpc.StatusCode.INVALID_ARGUMENT
+        assert "num_transitions" in e.value.details
+        with pytest.raises(TypeError, match="unknown option 'steps'"):
+            client.synthesize("tiny", 10, steps=4)
+        with pytest.raises(ValueError, match="rewards"):
+            client.synthesize("tiny", 10, rewards="oracle")
+
+
+def test_an_unreachable_server_is_unavailable_after_the_timeout():
+    with socket_port() as port:
+        pass  # the port is free again: nothing listens there
+    client = rtdiff.Client("127.0.0.1:%d" % port, timeout=1.0)
+    with pytest.raises(rtdiff.RtdiffError) as e:
+        client.list_models()
+    assert e.value.code == grpc.StatusCode.UNAVAILABLE
+    with pytest.raises(rtdiff.RtdiffError) as e:
+        list(client.synthesize("tiny", 10, timeout=1.0))
+    assert e.value.code == grpc.StatusCode.UNAVAILABLE
+
+
+def test_plaintext_beyond_loopback_is_refused_unless_insecure():
+    with pytest.raises(ValueError, match="not a loopback address"):
+        rtdiff.Client("10.255.255.1:50051")
+    rtdiff.Client("10.255.255.1:50051", insecure=True).close()
+    with pytest.raises(ValueError, match="tls_cert and tls_key"):
+        rtdiff.Client("127.0.0.1:1", tls_ca="ca.pem", tls_cert="c.pem")
+
+
+def test_save_npz_has_synthers_keys_and_dtypes(service, tmp_path):
+    path = tmp_path / "aug.npz"
+    with rtdiff.Client(service.target) as client:
+        data = client.synthesize("tiny", 500, seed=4, **FAST).save_npz(str(path))
+    with np.load(path) as z:
+        assert sorted(z.files) == sorted(["observations", "actions", "rewards",
+                                          "next_observations", "terminals"])
+        assert all(z[k].dtype == np.float32 for k in z.files)
+        assert z["observations"].shape == (500, 4) and z["actions"].shape == (500, 2)
+        assert z["rewards"].shape == (500,) and z["terminals"].shape == (500,)
+        assert set(np.unique(z["terminals"])) <= {0.0, 1.0}
+        assert np.array_equal(z["observations"], data["observations"])
+    loaded = rtdiff.load_npz(str(path))
+    assert np.array_equal(loaded["terminals"], data["terminals"])
+    with pytest.raises(ValueError, match="must end in .npz"):
+        rtdiff.save_npz(str(tmp_path / "aug.bin"), data)
+
+
+def test_save_hdf5_is_d4rls_layout_and_rtdiff_reads_it(service, tmp_path):
+    path = tmp_path / "aug.hdf5"
+    with rtdiff.Client(service.target) as client:
+        client.synthesize("tiny", 400, seed=5, **FAST).save_hdf5(str(path), env_name="maze2d-umaze")
+    with h5py.File(path, "r") as f:
+        assert f["terminals"].dtype == np.bool_ and f["rewards"].shape == (400,)
+        assert f.attrs["env_name"] == "maze2d-umaze"
+    inspect = rtdiff_cli("dataset", "inspect", path)
+    assert "400" in inspect.stdout
+
+
+class socket_port:
+    """A free loopback port (bound while inside the block)."""
+
+    def __enter__(self):
+        import socket
+        self.s = socket.socket()
+        self.s.bind(("127.0.0.1", 0))
+        return self.s.getsockname()[1]
+
+    def __exit__(self, *exc):
+        self.s.close()
