@@ -10,7 +10,8 @@ from setuptools import setup
 from setuptools.command.build_py import build_py
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-PROTO_ROOT = os.path.join(HERE, "..", "..", "proto")
+# The repository's proto/ (RTDIFF_PROTO_DIR overrides, for a copy of this folder elsewhere).
+PROTO_ROOT = os.environ.get("RTDIFF_PROTO_DIR", os.path.join(HERE, "..", "..", "proto"))
 
 
 class BuildWithStubs(build_py):

@@ -183,3 +183,28 @@ class socket_port:
 
     def __exit__(self, *exc):
         self.s.close()
+
+
+def test_pip_installs_the_package_from_its_source_folder(service, tmp_path):
+    """`pip install client/python` (offline, Debian's pip and setuptools) generates the stubs;
+    the installed package talks to the service."""
+    import os
+    import shutil
+    here = os.path.dirname(os.path.abspath(__file__))
+    repo = os.path.abspath(os.path.join(here, "..", ".."))
+    source = tmp_path / "src"
+    shutil.copytree(os.path.join(repo, "client", "python"), source,
+                    ignore=shutil.ignore_patterns("build", "*.egg-info", "__pycache__"))
+    env = dict(os.environ, RTDIFF_PROTO_DIR=os.path.join(repo, "proto"))
+    subprocess.run(["/usr/bin/python3", "-m", "pip", "install", "--quiet", "--no-deps",
+                    "--no-index", "--no-build-isolation", "--target", str(tmp_path / "site"),
+                    str(source)], check=True, env=env, capture_output=True, timeout=300)
+    run = subprocess.run(
+        ["/usr/bin/python3", "-c",
+         "import rtdiff, sys; print(rtdiff.__file__); "
+         "print([m.ref for m in rtdiff.Client(sys.argv[1]).list_models()])", service.target],
+        env={"PYTHONPATH": str(tmp_path / "site")}, capture_output=True, text=True, timeout=60,
+        cwd=str(tmp_path))
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.splitlines() == [str(tmp_path / "site" / "rtdiff" / "__init__.py"),
+                                       "['tiny@1']"]
