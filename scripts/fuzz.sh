@@ -10,7 +10,7 @@ cd "$(dirname "$0")/.."
 BUILD_DIR="${1:-build-fuzz}"
 SECONDS_EACH="${RTDIFF_FUZZ_SECONDS:-30}"
 TARGETS=(fuzz_documents fuzz_checkpoint_manifest fuzz_synthesize_request fuzz_worker_result
-  fuzz_ood_detector fuzz_d4rl_file)
+  fuzz_ood_detector fuzz_d4rl_file fuzz_npz)
 mkdir -p "$BUILD_DIR"
 cmake -S . -B "$BUILD_DIR" -DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_C_COMPILER=clang-14 \
   -DCMAKE_BUILD_TYPE=RelWithDebInfo -DRTDIFF_BUILD_TESTS=OFF -DRTDIFF_FUZZ=ON \

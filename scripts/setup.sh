@@ -9,7 +9,7 @@ PACKAGES=(
   libtorch-dev libopenblas0-pthread
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler
   libeigen3-dev libabsl-dev libspdlog-dev libgtest-dev nlohmann-json3-dev
-  libmujoco-dev libqhull-dev libhdf5-dev libcli11-dev prometheus-cpp-dev
+  libmujoco-dev libqhull-dev libhdf5-dev zlib1g-dev libcli11-dev prometheus-cpp-dev
   python3-h5py python3-numpy python3-matplotlib python3-grpcio python3-protobuf openssl
 )
 

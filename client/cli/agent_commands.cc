@@ -99,8 +99,9 @@ void RegisterAgentCommands(CLI::App& app, int* exit_code) {
   train->add_option("--algo", f->algo, "td3bc | iql")->default_val(f->algo);
   train->add_option("--data", o.data, "D4RL-format HDF5 dataset")->required();
   train->add_option("--env", o.env, "Evaluation env (default: the data file's env_name)");
-  train->add_option("--synthetic", o.synthetic,
-                    "Synthetic transitions (HDF5, e.g. from rtdiff synthesize)");
+  train->add_option(
+      "--synthetic", o.synthetic,
+      "Synthetic transitions: HDF5 (rtdiff synthesize --out F.hdf5) or SynthER's .npz");
   train->add_option("--server", o.server,
                     "Coordinator HOST:PORT to stream synthetic transitions from");
   AddTransportFlags(*train, o.transport, "the coordinator's", &o.token_file);

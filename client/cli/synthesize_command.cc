@@ -11,6 +11,7 @@
 #include "client/lib/synthesis_client.h"
 #include "common/base/status_macros.h"
 #include "common/checkpoint/checkpoint.h"
+#include "common/data/npz_file.h"
 #include "common/data/synthetic_file.h"
 #include "common/rpc/transport_flags.h"
 #include "common/runtime/compute_threads.h"
@@ -21,6 +22,13 @@ namespace {
 
 std::atomic<bool> g_cancel{false};
 extern "C" void HandleSynthesisInterrupt(int) { g_cancel.store(true); }
+
+// --out: SynthER's .npz (no trajectory metadata) or the HDF5 synthetic file.
+absl::Status WriteOutput(const std::string& path, const std::string& env_name,
+                         const TransitionBatch& batch) {
+  if (IsNpzPath(path)) return WriteNpzDataset(path, batch.ToDataset());
+  return WriteSyntheticFile(path, env_name, batch);
+}
 
 struct SynthesizeFlags {
   std::string model;
@@ -72,7 +80,7 @@ absl::Status RunRemote(const SynthesizeFlags& f, const SynthesisOptions& options
   }
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  RTDIFF_RETURN_IF_ERROR(WriteSyntheticFile(f.out, info->env_name, *batch));
+  RTDIFF_RETURN_IF_ERROR(WriteOutput(f.out, info->env_name, *batch));
   std::printf(
       "wrote %s: %lld transitions from %lld trajectories via %s (%s, %lld jobs, %lld "
       "retried, %lld cut by the OOD detector%s) in %.1f s (%.0f transitions/s)\n",
@@ -126,7 +134,7 @@ absl::Status RunSynthesize(const SynthesizeFlags& f) {
   if (!batch.ok()) return batch.status();
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  RTDIFF_RETURN_IF_ERROR(WriteSyntheticFile(f.out, synthesizer->env_name(), *batch));
+  RTDIFF_RETURN_IF_ERROR(WriteOutput(f.out, synthesizer->env_name(), *batch));
   int64_t cut = 0;
   double mean_length = 0;
   for (const TrajectoryRecord& t : batch->trajectories) {
@@ -171,7 +179,10 @@ void RegisterSynthesizeCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("--threads", f->threads,
                   "Compute threads (default: cores; remote mode uses the workers' setting)")
       ->default_val(0);
-  cmd->add_option("--out", f->out, "Output HDF5 file")->required();
+  cmd->add_option("--out", f->out,
+                  "Output file: .npz for SynthER's layout (five float32 arrays and timeouts), "
+                  "anything else HDF5 (D4RL's layout with trajectories/ metadata)")
+      ->required();
   cmd->callback([f, exit_code] { *exit_code = ReportAndExitCode(RunSynthesize(*f)); });
 }
 

@@ -10,4 +10,4 @@ rtdiff_cc_library(NAME rtdiff_agent
 rtdiff_cc_library(NAME rtdiff_agent_training
   SRCS agent_training.cc
   PUBLIC_DEPS rtdiff::agent rtdiff::transport absl::statusor
-  DEPS rtdiff::client rtdiff::hdf5 rtdiff::env nlohmann_json::nlohmann_json absl::strings absl::str_format)
+  DEPS rtdiff::client rtdiff::hdf5 rtdiff::npz rtdiff::env nlohmann_json::nlohmann_json absl::strings absl::str_format)

@@ -19,6 +19,7 @@
 #include "client/rl/replay_buffer.h"
 #include "common/base/status_macros.h"
 #include "common/data/d4rl_hdf5.h"
+#include "common/data/npz_file.h"
 #include "common/env/env_registry.h"
 #include "common/env/maze2d_env.h"
 #include "common/env/policy_evaluation.h"
@@ -191,7 +192,9 @@ absl::StatusOr<std::unique_ptr<SyntheticStream>> OpenStream(const AgentTrainingO
 
 absl::Status LoadSyntheticFile(const AgentTrainingOptions& o, const Dataset& data,
                                const std::string& env_name, TransitionStore* store) {
-  RTDIFF_ASSIGN_OR_RETURN(const Dataset synthetic, ReadD4rlFile(o.synthetic));
+  RTDIFF_ASSIGN_OR_RETURN(const Dataset synthetic, IsNpzPath(o.synthetic)
+                                                       ? ReadNpzDataset(o.synthetic)
+                                                       : ReadD4rlFile(o.synthetic));
   if (synthetic.next_observations.empty()) {
     return absl::InvalidArgumentError(absl::StrCat(
         o.synthetic, ": key 'next_observations' is missing (synthetic transitions need it)"));

@@ -8,3 +8,9 @@ rtdiff_cc_library(NAME rtdiff_hdf5
   SRCS d4rl_hdf5.cc synthetic_file.cc
   PUBLIC_DEPS rtdiff::data
   DEPS hdf5::hdf5_cpp hdf5::hdf5)
+
+# SynthER's .npz layout (numpy zip archives of .npy arrays): no HDF5, zlib for deflated entries.
+rtdiff_cc_library(NAME rtdiff_npz
+  SRCS npz_file.cc
+  PUBLIC_DEPS rtdiff::data
+  DEPS ZLIB::ZLIB)

@@ -517,7 +517,9 @@ TEST_F(TransportSecurityTest, SixtyFourClientsThatNeverReadDoNotLockOutASixtyFif
   auto served = (*trainer)->SynthesizeAll(Request(300), seconds(60));
   ASSERT_TRUE(served.ok()) << served.status();
   EXPECT_EQ(served->size(), 300);
-  EXPECT_EQ(Sample(Metrics(), "rtdiff_requests_active"), 8) << "the held calls are still open";
+  // The trainer's call is forgotten once the server's side of it is done; the 8 stay open.
+  EXPECT_TRUE(testing::WaitFor([&] { return Sample(Metrics(), "rtdiff_requests_active") == 8; }))
+      << Metrics();
   for (auto& f : flood) f->context.TryCancel();
   for (auto& f : flood) (void)f->reader->Finish();
 }

@@ -1,6 +1,6 @@
 # libFuzzer targets for every parser that takes bytes from outside (docs/security.md): the
 # CBOR/JSON reader, the checkpoint manifest, SynthesizeRequest admission, worker results, the OOD
-# detector file (links LibTorch through rtdiff::ood) and D4RL HDF5 files.
+# detector file (links LibTorch through rtdiff::ood), D4RL HDF5 files and SynthER .npz files.
 # Built only with -DRTDIFF_FUZZ=ON and clang (scripts/fuzz.sh); each has a small corpus in
 # corpus/<target>/.
 function(rtdiff_fuzz_target name)
@@ -19,3 +19,4 @@ rtdiff_fuzz_target(fuzz_synthesize_request DEPS rtdiff::server)
 rtdiff_fuzz_target(fuzz_worker_result DEPS rtdiff::server)
 rtdiff_fuzz_target(fuzz_ood_detector DEPS rtdiff::ood)
 rtdiff_fuzz_target(fuzz_d4rl_file DEPS rtdiff::hdf5 hdf5::hdf5_cpp hdf5::hdf5)
+rtdiff_fuzz_target(fuzz_npz DEPS rtdiff::npz)

@@ -2,7 +2,7 @@
 # $<TARGET_FILE:rtdiff>).
 rtdiff_cc_test(NAME cli_test SRCS cli_test.cc DEPS rtdiff::hdf5 rtdiff::cli_runner nlohmann_json::nlohmann_json LABELS slow)
 rtdiff_cc_test(NAME model_cli_test SRCS model_cli_test.cc DEPS rtdiff::checkpoint rtdiff::cli_runner nlohmann_json::nlohmann_json LABELS slow)
-rtdiff_cc_test(NAME analyze_cli_test SRCS analyze_cli_test.cc DEPS rtdiff::synthesis rtdiff::hdf5 rtdiff::cli_runner nlohmann_json::nlohmann_json LABELS slow TIMEOUT 900 ONE_PROCESS)
+rtdiff_cc_test(NAME analyze_cli_test SRCS analyze_cli_test.cc DEPS rtdiff::synthesis rtdiff::hdf5 rtdiff::npz rtdiff::cli_runner nlohmann_json::nlohmann_json LABELS slow TIMEOUT 900 ONE_PROCESS)
 rtdiff_cc_test(NAME agent_cli_test SRCS agent_cli_test.cc DEPS rtdiff::hdf5 rtdiff::test_support rtdiff::cli_runner nlohmann_json::nlohmann_json LABELS slow TIMEOUT 600)
 foreach(t cli_test model_cli_test analyze_cli_test agent_cli_test)
   add_dependencies(${t} rtdiff)

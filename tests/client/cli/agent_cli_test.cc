@@ -3,6 +3,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -117,6 +118,33 @@ TEST_F(AgentCliTest, SameSeedGivesTheSameRun) {
     return nlohmann::json::parse(LastLine(r.output))["curve"][0]["mean_return"];
   };
   EXPECT_EQ(run("a"), run("b"));
+}
+
+// A SynthER-style .npz (numpy's savez_compressed, five float32 keys, no timeouts) trains the
+// same run as the HDF5 file holding the same transitions.
+TEST_F(AgentCliTest, ASynthErNpzTrainsTheSameRunAsTheSameTransitionsInHdf5) {
+  const std::string hdf5 = WriteSynthetic("same.hdf5", 4, true);
+  const std::string npz = Path("same.npz");
+  const std::string script =
+      "import h5py, numpy as np\n"
+      "f = h5py.File('" +
+      hdf5 +
+      "', 'r')\n"
+      "np.savez_compressed('" +
+      npz +
+      "', **{k: f[k][()].astype(np.float32) for k in "
+      "('observations', 'actions', 'rewards', 'next_observations', 'terminals')})\n";
+  ASSERT_EQ(std::system(("/usr/bin/python3 -c \"" + script + "\"").c_str()), 0);
+  auto run = [&](const std::string& synthetic, const std::string& name) {
+    const RunResult r = RunRtdiff("agent train --algo td3bc --data " + Path("umaze.hdf5") +
+                                  " --synthetic " + synthetic + " --steps 30 --eval-every 30" +
+                                  Small() + "--seed 1 --out " + Path(name) + " --json");
+    EXPECT_EQ(r.exit_code, 0) << r.output;
+    const nlohmann::json j = nlohmann::json::parse(LastLine(r.output));
+    EXPECT_EQ(j["synthetic_transitions"], 1000);
+    return j["curve"][0]["mean_return"];
+  };
+  EXPECT_EQ(run(npz, "npz-run"), run(hdf5, "hdf5-run"));
 }
 
 TEST_F(AgentCliTest, AnUnknownAlgorithmIsAUsageErrorNamingTheFlag) {

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "common/data/d4rl_hdf5.h"
+#include "common/data/npz_file.h"
 #include "common/data/synthetic_file.h"
 #include "common/env/env_reward.h"
 #include "tests/support/cli_runner.h"
@@ -280,6 +281,24 @@ TEST_F(AnalyzeCliTest, SynthesizeWithEnvRewardsLabelsEachTransitionWithTheEnvsRe
     ASSERT_EQ(env_rewards->rewards[r], static_cast<float>(reward(env_rewards->observations.row(r))))
         << r;
   }
+}
+
+// `rtdiff synthesize --out F.npz`: SynthER's layout holding the same transitions as the HDF5
+// file of the same request.
+TEST_F(AnalyzeCliTest, SynthesizeToAnNpzWritesTheSameTransitionsInSynthersLayout) {
+  const std::string out = Path("aug.npz");
+  const RunResult run =
+      RunRtdiff("synthesize --model " + Model() + " --steps 4 --num-transitions 200 --out " + out);
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  auto npz = ReadNpzDataset(out);
+  auto hdf5 = ReadSyntheticFile(Synthetic());
+  ASSERT_TRUE(npz.ok() && hdf5.ok()) << npz.status();
+  EXPECT_EQ(npz->observations.data, hdf5->observations.data);
+  EXPECT_EQ(npz->actions.data, hdf5->actions.data);
+  EXPECT_EQ(npz->rewards, hdf5->rewards);
+  EXPECT_EQ(npz->next_observations.data, hdf5->next_observations.data);
+  EXPECT_EQ(npz->terminals, hdf5->terminals);
+  EXPECT_EQ(npz->timeouts, hdf5->timeouts);
 }
 
 TEST_F(AnalyzeCliTest, BadRewardSourcesAndEncodingsAreRefusedNamingTheFlag) {
