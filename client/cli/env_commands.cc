@@ -1,10 +1,12 @@
 #include "client/cli/env_commands.h"
 
+#include <cmath>
 #include <cstdio>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "client/cli/cli_support.h"
@@ -24,6 +26,37 @@ struct RolloutFlags {
   bool json = false;
 };
 
+// --policy stdio: the policy is another process (e.g. a Python trainer, examples/python). Before
+// every step the observation goes to stdout as one line "obs x y vx vy" (%.17g, exact); the
+// action comes back on stdin as one line "a0 a1". The first malformed line or EOF ends the
+// exchange: the remaining steps act with zeros and the rollout fails naming what it read.
+class StdioPolicy : public Policy {
+ public:
+  Action Act(const Observation& obs, const Maze2dEnv& /*env*/) override {
+    if (!error_.empty()) return Action{0, 0};
+    std::printf("obs %.17g %.17g %.17g %.17g\n", obs[0], obs[1], obs[2], obs[3]);
+    std::fflush(stdout);
+    char line[256];
+    if (std::fgets(line, sizeof(line), stdin) == nullptr) {
+      error_ = "stdin ended before the rollout did (expected one action line per obs line)";
+      return Action{0, 0};
+    }
+    Action a{};
+    char rest = 0;
+    if (std::sscanf(line, "%lf %lf %c", &a[0], &a[1], &rest) != 2 || !std::isfinite(a[0]) ||
+        !std::isfinite(a[1])) {
+      error_ = absl::StrCat("stdin: expected an action line \"a0 a1\" (two finite numbers), got \"",
+                            absl::StripTrailingAsciiWhitespace(line), "\"");
+      return Action{0, 0};
+    }
+    return a;
+  }
+  const std::string& error() const { return error_; }
+
+ private:
+  std::string error_;
+};
+
 absl::Status RunRollout(const RolloutFlags& flags) {
   absl::StatusOr<EnvSpec> spec = FindEnvSpec(flags.env);
   if (!spec.ok()) {
@@ -35,7 +68,9 @@ absl::Status RunRollout(const RolloutFlags& flags) {
   }
   RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<Maze2dEnv> env, Maze2dEnv::Create(*spec));
   absl::StatusOr<std::unique_ptr<Policy>> policy =
-      MakeBuiltinPolicy(flags.policy, env->layout(), MixSeed(flags.seed, 0x9011c7));
+      flags.policy == "stdio"
+          ? std::make_unique<StdioPolicy>()
+          : MakeBuiltinPolicy(flags.policy, env->layout(), MixSeed(flags.seed, 0x9011c7));
   if (!policy.ok()) {
     return AsUsageError(
         absl::InvalidArgumentError(absl::StrCat("--policy: ", policy.status().message())));
@@ -44,6 +79,10 @@ absl::Status RunRollout(const RolloutFlags& flags) {
   options.episodes = flags.episodes;
   options.seed = flags.seed;
   RTDIFF_ASSIGN_OR_RETURN(EvaluationSummary summary, EvaluatePolicy(*env, **policy, options));
+  if (const auto* stdio = dynamic_cast<const StdioPolicy*>(policy->get());
+      stdio != nullptr && !stdio->error().empty()) {
+    return absl::InvalidArgumentError(stdio->error());
+  }
   std::printf(
       "%s, policy %s, %d episodes of %d steps: return %.2f ± %.2f (std; stderr %.2f), "
       "normalized score %.1f ± %.1f (stderr)\n",
@@ -81,7 +120,8 @@ void RegisterEnvCommands(CLI::App& app, int* exit_code) {
   rollout
       ->add_option("--policy", flags->policy,
                    "random | controller (plans each episode) | reference-controller (D4RL's "
-                   "reference script: one plan kept across episodes)")
+                   "reference script: one plan kept across episodes) | stdio (an external "
+                   "policy: 'obs x y vx vy' lines out, 'a0 a1' lines in)")
       ->default_val("controller");
   rollout->add_option("--episodes", flags->episodes, "Episodes")->default_val(100);
   rollout->add_option("--seed", flags->seed, "Random seed")->default_val(0);

@@ -8,7 +8,8 @@
 """
 from rtdiff.client import BATCH_KEYS, Client, ModelInfo, RtdiffError, Stream, Summary
 from rtdiff.files import load_npz, save_hdf5, save_npz
+from rtdiff.rollout import evaluate
 
-__all__ = ["BATCH_KEYS", "Client", "ModelInfo", "RtdiffError", "Stream", "Summary", "load_npz",
-           "save_hdf5", "save_npz"]
+__all__ = ["BATCH_KEYS", "Client", "ModelInfo", "RtdiffError", "Stream", "Summary", "evaluate",
+           "load_npz", "save_hdf5", "save_npz"]
 __version__ = "0.1.0"
