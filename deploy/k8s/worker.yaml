@@ -153,3 +153,24 @@ spec:
         - name: tmp
           emptyDir:
             sizeLimit: 64Mi
+---
+# Headless: one DNS A record per worker pod, for Prometheus' DNS discovery
+# (deploy/prometheus/prometheus-k8s.yml). Not-ready workers are listed too: a draining or
+# unregistered worker's metrics are what an operator wants to see.
+apiVersion: v1
+kind: Service
+metadata:
+  name: rtdiff-worker-metrics
+  labels:
+    app.kubernetes.io/name: rtdiff
+    app.kubernetes.io/component: worker
+spec:
+  clusterIP: None
+  publishNotReadyAddresses: true
+  selector:
+    app.kubernetes.io/name: rtdiff
+    app.kubernetes.io/component: worker
+  ports:
+    - name: metrics
+      port: 8080
+      targetPort: metrics

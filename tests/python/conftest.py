@@ -81,9 +81,10 @@ def repo(workdir, dataset):
 
 
 class Service:
-    def __init__(self, target, metrics_port, coordinator, worker):
+    def __init__(self, target, metrics_port, worker_metrics_port, coordinator, worker):
         self.target = target
         self.metrics_port = metrics_port
+        self.worker_metrics_port = worker_metrics_port
         self.coordinator = coordinator
         self.worker = worker
 
@@ -106,7 +107,8 @@ class Service:
 
 @pytest.fixture(scope="session")
 def service(workdir, repo):
-    """rtdiff-coordinator (plaintext on 127.0.0.1, metrics) and one rtdiff-worker (2 slots)."""
+    """rtdiff-coordinator (plaintext on 127.0.0.1, metrics) and one rtdiff-worker (2 slots,
+    metrics)."""
     coordinator = Process([os.path.join(BIN, "rtdiff-coordinator"), "--listen", "127.0.0.1:0",
                            "--model-repo", str(repo), "--metrics-listen", "127.0.0.1:0",
                            "--heartbeat-ms", "500"], str(workdir / "coordinator.log"))
@@ -114,9 +116,11 @@ def service(workdir, repo):
     metrics_port = int(coordinator.wait_for_line("metrics on").rsplit(":", 1)[1])
     worker = Process([os.path.join(BIN, "rtdiff-worker"), "--coordinator", target, "--threads",
                       "1", "--slots", "2", "--cache-dir", str(workdir / "worker-cache"),
-                      "--worker-id", "pytest-1"], str(workdir / "worker.log"))
+                      "--worker-id", "pytest-1", "--metrics-listen", "127.0.0.1:0"],
+                     str(workdir / "worker.log"))
+    worker_metrics_port = int(worker.wait_for_line("metrics on").rsplit(":", 1)[1])
     worker.wait_for_line("rtdiff-worker")
-    s = Service(target, metrics_port, coordinator, worker)
+    s = Service(target, metrics_port, worker_metrics_port, coordinator, worker)
     assert s.wait_metric("rtdiff_workers_connected", lambda v: v == 1), s.metrics()
     yield s
     worker.stop()
