@@ -8,9 +8,13 @@ rtdiff_cc_library(NAME rtdiff_bench
 rtdiff_cc_library(NAME rtdiff_service_bench
   SRCS service_benchmark.cc
   PUBLIC_DEPS absl::statusor
-  DEPS rtdiff::client rtdiff::synthesis rtdiff::checkpoint rtdiff::runtime absl::strings)
+  DEPS rtdiff::client rtdiff::synthesis rtdiff::checkpoint rtdiff::runtime absl::strings
+       nlohmann_json::nlohmann_json)
 
 rtdiff_cc_library(NAME rtdiff_agent_bench
   SRCS agent_benchmark.cc
   PUBLIC_DEPS absl::statusor
   DEPS rtdiff::agent rtdiff::runtime absl::strings)
+
+# `rtdiff bench service --python DIR` runs this with /usr/bin/python3 from <bin>/../share/rtdiff/.
+configure_file(python_stream.py ${PROJECT_BINARY_DIR}/share/rtdiff/python_stream.py COPYONLY)

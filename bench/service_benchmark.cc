@@ -8,6 +8,7 @@
 #include <chrono>
 #include <filesystem>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <regex>
 #include <thread>
 #include <utility>
@@ -168,6 +169,32 @@ struct ScratchDir {
     fs::remove_all(path, ignored);
   }
 };
+
+struct PythonStreamRun {
+  double seconds = 0;
+  double cpu_seconds = 0;
+};
+
+// bench/python_stream.py reading the streaming request from `target`; its JSON line.
+absl::StatusOr<PythonStreamRun> RunPythonStream(const ServiceBenchOptions& o,
+                                                const std::string& target, const std::string& dir,
+                                                int round) {
+  ChildProcess py("/usr/bin/env",
+                  {"PYTHONPATH=" + o.python_dir, "/usr/bin/python3", o.python_script, target,
+                   "stream", absl::StrCat(o.stream_transitions), absl::StrCat(o.seed)},
+                  absl::StrCat(dir, "/python-", round, ".log"));
+  const std::string line = py.ReadLineStartingWith("{", std::chrono::hours(1));
+  const int code = py.Wait(std::chrono::seconds(30));
+  if (line.empty() || code != 0) {
+    return absl::InternalError(absl::StrCat("the Python client (", o.python_script,
+                                            ") failed with exit code ", code, ": ", py.Stderr()));
+  }
+  const nlohmann::json j = nlohmann::json::parse(line, nullptr, /*allow_exceptions=*/false);
+  if (!j.is_object() || !j.contains("seconds") || j["transitions"] != o.stream_transitions) {
+    return absl::InternalError(absl::StrCat("the Python client printed ", line));
+  }
+  return PythonStreamRun{j["seconds"].get<double>(), j["cpu_seconds"].get<double>()};
+}
 
 }  // namespace
 
@@ -344,6 +371,36 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
                                             " transitions, expected ", o.stream_transitions));
   }
   result.stream_transitions_per_s = received / result.stream_seconds;
+  if (o.python_dir.empty() || o.python_script.empty()) return result;
+
+  // 4. The same stream through the Python client, alternated with the C++ client.
+  double cpp_best = result.stream_seconds;
+  double python_best = 0;
+  for (int round = 0; round < 2; ++round) {
+    RTDIFF_ASSIGN_OR_RETURN(const PythonStreamRun py,
+                            RunPythonStream(o, cluster->target(), stream_dir, round));
+    if (python_best == 0 || py.seconds < python_best) {
+      python_best = py.seconds;
+      result.python_stream_cpu_seconds_client = py.cpu_seconds;
+    }
+    if (round == 1) break;
+    received = 0;
+    start = Clock::now();
+    RTDIFF_RETURN_IF_ERROR(client
+                               ->Synthesize(
+                                   stream,
+                                   [&](const TransitionBatch& run, int64_t) {
+                                     received += run.size();
+                                     return absl::OkStatus();
+                                   },
+                                   milliseconds(3600 * 1000))
+                               .status());
+    cpp_best = std::min(cpp_best, SecondsSince(start));
+  }
+  result.cpp_best_stream_transitions_per_s = o.stream_transitions / cpp_best;
+  result.python_stream_transitions_per_s = o.stream_transitions / python_best;
+  result.python_over_cpp =
+      result.python_stream_transitions_per_s / result.cpp_best_stream_transitions_per_s;
   return result;
 }
 

@@ -50,6 +50,11 @@ struct ServiceBenchOptions {
   int repeats = 2;  // in-process and service runs, alternated; the best of each
   int64_t stream_transitions = 20000000;
   std::string bin_dir;  // where rtdiff-coordinator and rtdiff-worker are; "" = ours
+  // When both are set, the streaming run is also read by the Python client: `python_script`
+  // (bench/python_stream.py) run with /usr/bin/python3 and PYTHONPATH=`python_dir` (the
+  // build's python/ folder), alternated with the C++ client twice, the best of each kept.
+  std::string python_dir;
+  std::string python_script;
 };
 
 struct ServiceBenchResult {
@@ -72,6 +77,12 @@ struct ServiceBenchResult {
   double stream_cpu_seconds_workers = 0;
   double stream_cpu_seconds_coordinator = 0;
   double stream_cpu_seconds_client = 0;
+  // With python_dir: the same stream read by the Python client into a numpy replay buffer, and
+  // the C++ client's best of two runs beside it.
+  double python_stream_transitions_per_s = 0;
+  double python_stream_cpu_seconds_client = 0;  // of its best run
+  double cpp_best_stream_transitions_per_s = 0;
+  double python_over_cpp = 0;  // python / C++ transitions per second
 };
 
 // Capacity of one coordinator (issue 14): for each K in `workers`, a fresh coordinator and K

@@ -2,7 +2,8 @@
 # The quickstart on built-in defaults, end to end through the service: set up and build
 # (scripts/setup.sh), generate a small maze2d-umaze dataset, train a small reverse-direction
 # model, start an rtdiff-coordinator and two rtdiff-workers on loopback, synthesize through them,
-# analyse what came back, print a summary, and shut everything down. A few minutes on a 2-core
+# read the same stream from Python (the rtdiff package), analyse what came back, print a summary,
+# and shut everything down. A few minutes on a 2-core
 # machine. Outputs go to ${RTDIFF_QUICKSTART_DIR:-out/quickstart}.
 #
 # The service runs as it would on a network (docs/security.md): TLS with certificates from
@@ -13,8 +14,8 @@
 # (plaintext on loopback, no certificates or tokens; said so in the output).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-# Only the three binaries it runs (not the test suite).
-RTDIFF_BUILD_TARGETS="rtdiff rtdiff-coordinator rtdiff-worker" bash scripts/setup.sh
+# Only the three binaries it runs and the Python package (not the test suite).
+RTDIFF_BUILD_TARGETS="rtdiff rtdiff-coordinator rtdiff-worker rtdiff_python" bash scripts/setup.sh
 BUILD_DIR="${RTDIFF_BUILD_DIR:-build}"
 BIN="$BUILD_DIR/bin"
 OUT="${RTDIFF_QUICKSTART_DIR:-out/quickstart}"
@@ -94,6 +95,27 @@ echo "== 4. Synthesize $TRANSITIONS transitions through the service"
 "$BIN/rtdiff" synthesize --server "$address" "${client_security[@]}" --model umaze \
   --num-transitions "$TRANSITIONS" --seed 1 --steps 32 --threads 1 --out "$OUT/aug.hdf5" |
   tee "$OUT/synthesize.log" | tail -n 1
+
+echo "== 4b. The same stream from Python (docs/python.md)"
+python_client="client = rtdiff.Client('$address')"
+if [ "$INSECURE" != 1 ]; then
+  python_client="client = rtdiff.Client('$address', token=open('$CERTS/trainer.token').read().strip(), tls_ca='$CERTS/ca.pem', tls_cert='$CERTS/client-trainer.pem', tls_key='$CERTS/client-trainer.key')"
+fi
+python_read="data = client.synthesize('umaze', $TRANSITIONS, seed=1, sampling_steps=32).to_numpy()"
+echo "PYTHONPATH=$BUILD_DIR/python /usr/bin/python3 -c \"import rtdiff; $python_client; $python_read\""
+PYTHONPATH="$BUILD_DIR/python" /usr/bin/python3 - "$OUT/aug.hdf5" <<PY
+import sys
+import h5py
+import numpy as np
+import rtdiff
+$python_client
+$python_read
+with h5py.File(sys.argv[1], "r") as f:
+    same = all(np.array_equal(data[k], f[k][()].astype(data[k].dtype)) for k in rtdiff.BATCH_KEYS)
+print("python: %d transitions into numpy, %s the CLI's file" % (len(data["rewards"]),
+      "bit-identical to" if same else "DIFFERENT from"))
+sys.exit(0 if same else 1)
+PY
 
 echo "== 5. Analyse the synthetic transitions against the dataset"
 "$BIN/rtdiff" analyze --model "$MODEL" --data "$DATA" --synthetic "$OUT/aug.hdf5" \

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -14,6 +15,7 @@
 #include "bench/sampler_benchmark.h"
 #include "bench/service_benchmark.h"
 #include "client/cli/cli_support.h"
+#include "client/cli/python_plot.h"
 #include "common/base/status_macros.h"
 #include "common/runtime/compute_threads.h"
 
@@ -146,6 +148,7 @@ struct ServiceFlags {
   bool json = false;
   std::vector<int> scale;  // --scale: run the capacity measurement instead
   int64_t scale_jobs = 400;
+  std::string python_dir;  // --python: also read the stream with the Python client
 };
 
 absl::Status RunServiceScale(const ServiceFlags& f) {
@@ -202,7 +205,20 @@ absl::Status RunService(const ServiceFlags& f) {
         std::pair{"--stream-transitions", o.stream_transitions}}) {
     if (value < 1) return UsageError(flag, absl::StrCat("must be > 0, got ", value));
   }
-  RTDIFF_ASSIGN_OR_RETURN(ServiceBenchResult r, RunServiceBenchmark(o));
+  ServiceBenchOptions with_python = o;
+  if (!f.python_dir.empty()) {
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(f.python_dir + "/rtdiff/__init__.py", ec)) {
+      return UsageError("--python", absl::StrCat(f.python_dir,
+                                                 " holds no rtdiff package (expected the "
+                                                 "build's python/ folder)"));
+    }
+    with_python.python_dir = f.python_dir;
+    RTDIFF_ASSIGN_OR_RETURN(
+        with_python.python_script,
+        FindSharedScript("python_stream.py", "RTDIFF_PYTHON_STREAM_SCRIPT", "--python"));
+  }
+  RTDIFF_ASSIGN_OR_RETURN(ServiceBenchResult r, RunServiceBenchmark(with_python));
   const ServiceBenchOptions& ro = r.options;
   std::printf(
       "service benchmark: %s, %lld transitions at %lld Heun steps (OOD truncation %s), "
@@ -233,6 +249,13 @@ absl::Status RunService(const ServiceFlags& f) {
       "%.3f s\n",
       r.stream_cpu_seconds_workers * per_m, r.stream_cpu_seconds_coordinator * per_m,
       r.stream_cpu_seconds_client * per_m);
+  if (!f.python_dir.empty()) {
+    std::printf(
+        "  streaming into numpy with the Python client: %.2fM transitions/s (client CPU %.3f s "
+        "per million); the C++ client's best of two %.2fM: python_over_cpp %.3f\n",
+        r.python_stream_transitions_per_s / 1e6, r.python_stream_cpu_seconds_client * per_m,
+        r.cpp_best_stream_transitions_per_s / 1e6, r.python_over_cpp);
+  }
   if (f.json) {
     nlohmann::json j = {{"model", r.model},
                         {"workers", ro.workers},
@@ -254,6 +277,12 @@ absl::Status RunService(const ServiceFlags& f) {
                         {"stream_cpu_seconds_workers", r.stream_cpu_seconds_workers},
                         {"stream_cpu_seconds_coordinator", r.stream_cpu_seconds_coordinator},
                         {"stream_cpu_seconds_client", r.stream_cpu_seconds_client}};
+    if (!f.python_dir.empty()) {
+      j["python_stream_transitions_per_s"] = r.python_stream_transitions_per_s;
+      j["python_stream_cpu_seconds_client"] = r.python_stream_cpu_seconds_client;
+      j["cpp_best_stream_transitions_per_s"] = r.cpp_best_stream_transitions_per_s;
+      j["python_over_cpp"] = r.python_over_cpp;
+    }
     j["identical"] =
         r.identical.has_value() ? nlohmann::json(*r.identical) : nlohmann::json(nullptr);
     std::printf("%s\n", j.dump().c_str());
@@ -374,6 +403,9 @@ void RegisterBenchCommands(CLI::App& app, int* exit_code) {
                    "Transitions of the streaming run")
       ->default_val(so.stream_transitions);
   service->add_flag("--json", sf->json, "Print one JSON object on the last line");
+  service->add_option("--python", sf->python_dir,
+                      "Also read the streaming run with the Python client from this folder (the "
+                      "build's python/), alternated with the C++ client");
   service
       ->add_option("--scale", sf->scale,
                    "Instead: the capacity of one coordinator, a fresh cluster of each of these "

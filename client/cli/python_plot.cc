@@ -26,26 +26,6 @@ constexpr char kPython[] = "/usr/bin/python3";
 // The plot scripts exit with this code when matplotlib cannot be imported.
 constexpr int kExitNoMatplotlib = 3;
 
-absl::StatusOr<std::string> FindScript(const std::string& name, const std::string& override_env) {
-  std::error_code ec;
-  if (const char* override_path = std::getenv(override_env.c_str());
-      override_path != nullptr && *override_path != '\0') {
-    if (!fs::is_regular_file(override_path, ec)) {
-      return absl::FailedPreconditionError(
-          absl::StrCat("--plot: ", override_env, "=", override_path, ": no such file"));
-    }
-    return std::string(override_path);
-  }
-  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
-  const fs::path script = exe.parent_path().parent_path() / "share" / "rtdiff" / name;
-  if (ec || !fs::is_regular_file(script, ec)) {
-    return absl::FailedPreconditionError(absl::StrCat("--plot: the plot script was not found at ",
-                                                      script.string(), " (set ", override_env,
-                                                      " to client/", name, ")"));
-  }
-  return script.string();
-}
-
 bool HasPngSignature(const std::string& path) {
   static constexpr unsigned char kSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
   std::ifstream in(path, std::ios::binary);
@@ -95,9 +75,31 @@ absl::Status RunScript(const std::string& script, const std::string& input_path,
 
 }  // namespace
 
+absl::StatusOr<std::string> FindSharedScript(const std::string& name,
+                                             const std::string& override_env,
+                                             const std::string& flag) {
+  std::error_code ec;
+  if (const char* override_path = std::getenv(override_env.c_str());
+      override_path != nullptr && *override_path != '\0') {
+    if (!fs::is_regular_file(override_path, ec)) {
+      return absl::FailedPreconditionError(
+          absl::StrCat(flag, ": ", override_env, "=", override_path, ": no such file"));
+    }
+    return std::string(override_path);
+  }
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  const fs::path script = exe.parent_path().parent_path() / "share" / "rtdiff" / name;
+  if (ec || !fs::is_regular_file(script, ec)) {
+    return absl::FailedPreconditionError(absl::StrCat(flag, ": the script was not found at ",
+                                                      script.string(), " (set ", override_env,
+                                                      " to its source file)"));
+  }
+  return script.string();
+}
+
 absl::Status RunPlotScript(const std::string& script_name, const std::string& override_env,
                            const std::string& input_path, const std::string& png_path) {
-  absl::StatusOr<std::string> script = FindScript(script_name, override_env);
+  absl::StatusOr<std::string> script = FindSharedScript(script_name, override_env, "--plot");
   if (!script.ok()) return script.status();
   const std::string temp_png = absl::StrCat(png_path, ".tmp.", ::getpid(), ".png");
   absl::Status status = RunScript(*script, input_path, temp_png);

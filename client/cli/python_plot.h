@@ -1,4 +1,5 @@
-// Running the matplotlib scripts behind `--plot` (client/*.py) with Debian's /usr/bin/python3.
+// Running the Python scripts shipped with the binary (the matplotlib scripts behind `--plot`,
+// bench helpers) with Debian's /usr/bin/python3.
 //
 // A script is found at <bin>/../share/rtdiff/<name> next to the running binary (CMake copies it
 // there), unless the environment variable `override_env` names another file. It is run as
@@ -13,8 +14,15 @@
 #include <string>
 
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
 
 namespace rtdiff::cli {
+
+// The script `name` at <bin>/../share/rtdiff/, or the file the environment variable
+// `override_env` names. FAILED_PRECONDITION starting with `flag` when there is none.
+[[nodiscard]] absl::StatusOr<std::string> FindSharedScript(const std::string& name,
+                                                           const std::string& override_env,
+                                                           const std::string& flag);
 
 [[nodiscard]] absl::Status RunPlotScript(const std::string& script_name,
                                          const std::string& override_env,
