@@ -134,7 +134,7 @@ rate = re.search(r"\(([0-9.]+) transitions/s\)", synth)
 jobs = re.search(r'^rtdiff_jobs_total\{status="completed"\} ([0-9.e+]+)', sys.argv[3], re.M)
 t = analysis["transition_types"]
 print(f"transitions      {analysis['synthetic_transitions']} in {analysis['trajectories']} trajectories "
-      f"({int(float(jobs.group(1))) if jobs else '?'} jobs on 2 workers)")
+      f"({int(float(jobs.group(1))) if jobs else '?'} jobs on 2 workers, the Python re-read's included)")
 print(f"mean kept length {analysis['mean_length']:.2f} of 32 (the OOD detector cuts where a trajectory leaves the data)")
 print(f"In2Out           {t['in2out']:.4f}   (In2In {t['in2in']:.3f}, Out2In {t['out2in']:.3f}, Out2Out {t['out2out']:.3f})")
 print(f"model error      {analysis['model_error_mean']:.4f} mean, {analysis['model_error_median']:.4f} median "
