@@ -1,4 +1,5 @@
 """rtdiff.Client against a real coordinator and worker (conftest.py)."""
+import os
 import subprocess
 
 import grpc
@@ -188,7 +189,6 @@ class socket_port:
 def test_pip_installs_the_package_from_its_source_folder(service, tmp_path):
     """`pip install client/python` (offline, Debian's pip and setuptools) generates the stubs;
     the installed package talks to the service."""
-    import os
     import shutil
     here = os.path.dirname(os.path.abspath(__file__))
     repo = os.path.abspath(os.path.join(here, "..", ".."))
@@ -208,3 +208,55 @@ def test_pip_installs_the_package_from_its_source_folder(service, tmp_path):
     assert run.returncode == 0, run.stderr
     assert run.stdout.splitlines() == [str(tmp_path / "site" / "rtdiff" / "__init__.py"),
                                        "['tiny@1']"]
+
+
+def test_a_stream_cut_by_a_coordinator_sigkill_resumes_with_the_same_rows(repo, workdir, tmp_path):
+    """SIGKILL the coordinator mid-stream and start a new one on the same port: the Python stream
+    resumes (SynthesizeRequest.resume) and yields exactly the rows of an uninterrupted stream."""
+    from conftest import BIN, Process
+    port = socket_port_number()
+    coordinator_args = [os.path.join(BIN, "rtdiff-coordinator"), "--listen",
+                        "127.0.0.1:%d" % port, "--model-repo", str(repo), "--heartbeat-ms", "300"]
+    coordinator = Process(coordinator_args, str(tmp_path / "coordinator-1.log"))
+    target = coordinator.wait_for_line("rtdiff-coordinator listening on").split()[-1]
+    worker = Process([os.path.join(BIN, "rtdiff-worker"), "--coordinator", target, "--threads",
+                      "1", "--slots", "1", "--cache-dir", str(tmp_path / "cache"),
+                      "--worker-id", "resume-1"], str(tmp_path / "worker.log"))
+    worker.wait_for_line("rtdiff-worker")
+    options = dict(sampling_steps=4, states_per_job=4, noises_per_state=2, ood_truncation=False)
+    n = 4000
+    try:
+        with rtdiff.Client(target) as client:
+            want = client.synthesize("tiny", n, seed=11, **options).to_numpy()
+            stream = client.synthesize("tiny", n, seed=11, timeout=120, **options)
+            parts = []
+            second = None
+            for i, batch in enumerate(stream):
+                parts.append({k: np.array(v) for k, v in batch.items()})
+                if i == 2:  # cut the stream: kill -9, then a new coordinator on the same port
+                    coordinator.proc.kill()
+                    coordinator.proc.wait()
+                    coordinator.stop()
+                    second = Process(coordinator_args, str(tmp_path / "coordinator-2.log"))
+                    second.wait_for_line("rtdiff-coordinator listening on")
+            assert second is not None, "the stream ended before it could be cut"
+            got = {k: np.concatenate([p[k] for p in parts]) for k in rtdiff.BATCH_KEYS}
+        assert stream.summary.resumes >= 1
+        assert stream.summary.transitions == n and stream.received == n
+        for key in rtdiff.BATCH_KEYS:
+            assert got[key].tobytes() == want[key].tobytes(), key
+        assert len(stream.trajectories) == stream.summary.trajectories
+    finally:
+        worker.stop()
+        coordinator.stop()
+        if second is not None:
+            second.stop()
+
+
+def socket_port_number():
+    import socket
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
