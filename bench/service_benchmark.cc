@@ -5,11 +5,13 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <regex>
+#include <string>
 #include <thread>
 #include <utility>
 #include <vector>
@@ -72,10 +74,9 @@ absl::Status WriteUntrainedCheckpoint(const std::string& dir, int64_t width, int
 // A coordinator and its workers on loopback, stopped with SIGTERM when destroyed.
 class Cluster {
  public:
-  static absl::StatusOr<std::unique_ptr<Cluster>> Start(const std::string& bin_dir,
-                                                        const std::string& repo,
-                                                        const std::string& work_dir, int workers,
-                                                        int threads) {
+  static absl::StatusOr<std::unique_ptr<Cluster>> Start(
+      const std::string& bin_dir, const std::string& repo, const std::string& work_dir, int workers,
+      int threads, const std::vector<std::string>& flags = {}) {
     const std::string coordinator_bin = bin_dir + "/rtdiff-coordinator";
     const std::string worker_bin = bin_dir + "/rtdiff-worker";
     for (const std::string& bin : {coordinator_bin, worker_bin}) {
@@ -84,9 +85,10 @@ class Cluster {
       }
     }
     auto cluster = std::unique_ptr<Cluster>(new Cluster());
-    cluster->coordinator_ = std::make_unique<ChildProcess>(
-        coordinator_bin, std::vector<std::string>{"--listen", "127.0.0.1:0", "--model-repo", repo},
-        work_dir + "/coordinator.log");
+    std::vector<std::string> args{"--listen", "127.0.0.1:0", "--model-repo", repo};
+    args.insert(args.end(), flags.begin(), flags.end());
+    cluster->coordinator_ =
+        std::make_unique<ChildProcess>(coordinator_bin, args, work_dir + "/coordinator.log");
     const std::string line =
         cluster->coordinator_->ReadLineStartingWith("rtdiff-coordinator listening on", seconds(60));
     std::smatch m;
@@ -469,6 +471,117 @@ absl::StatusOr<std::vector<ServiceScalePoint>> RunServiceScaleBenchmark(
     p.coordinator_cpu_ms_per_job = 1000 * p.coordinator_cpu_seconds / static_cast<double>(p.jobs);
     p.coordinator_cpu_ms_per_mb =
         1000 * p.coordinator_cpu_seconds / (static_cast<double>(p.transitions) * row_mib);
+    points.push_back(p);
+  }
+  return points;
+}
+
+absl::StatusOr<std::vector<ServiceLoadPoint>> RunServiceLoadBenchmark(
+    const ServiceLoadOptions& options) {
+  ServiceLoadOptions o = options;
+  if (o.trainers < 1) return absl::InvalidArgumentError("trainers must be >= 1");
+  if (o.slow_readers < 0 || o.slow_readers > o.trainers) {
+    return absl::InvalidArgumentError("slow_readers must be in [0, trainers]");
+  }
+  if (!(o.slow_reader_rate > 0)) return absl::InvalidArgumentError("slow_reader_rate must be > 0");
+  if (o.workers < 1) return absl::InvalidArgumentError("workers must be >= 1");
+  if (o.transitions.empty()) return absl::InvalidArgumentError("transitions must not be empty");
+  for (int64_t n : o.transitions) {
+    if (n < 1) return absl::InvalidArgumentError("every transitions value must be >= 1");
+  }
+  if (o.states_per_job < 1) return absl::InvalidArgumentError("states_per_job must be >= 1");
+  if (o.bin_dir.empty()) o.bin_dir = OwnDirectory();
+  ScratchDir scratch{
+      (fs::temp_directory_path() / absl::StrCat("rtdiff-bench-load-", ::getpid())).string()};
+  fs::remove_all(scratch.path);
+  fs::create_directories(scratch.path + "/repo");
+  RTDIFF_RETURN_IF_ERROR(
+      WriteUntrainedCheckpoint(scratch.path + "/repo/stream/1", 16, 0, 16, o.seed));
+  RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<Cluster> cluster,
+                          Cluster::Start(o.bin_dir, scratch.path + "/repo", scratch.path, o.workers,
+                                         1, o.coordinator_flags));
+  SynthesisOptions job;
+  job.sampling_steps = 1;
+  job.ood_truncation = false;
+  job.noise_control = false;
+  job.states_per_job = o.states_per_job;
+  std::vector<std::unique_ptr<SynthesisClient>> clients;
+  for (int t = 0; t < o.trainers; ++t) {
+    RTDIFF_ASSIGN_OR_RETURN(clients.emplace_back(), SynthesisClient::Create(cluster->target()));
+  }
+  {  // Warm: the workers fetch and load the checkpoint.
+    RemoteSynthesisRequest warm;
+    warm.model = "stream";
+    warm.num_transitions = 1;
+    warm.options = job;
+    RTDIFF_RETURN_IF_ERROR(clients[0]->SynthesizeAll(warm, milliseconds(600 * 1000)).status());
+  }
+
+  std::vector<ServiceLoadPoint> points;
+  for (const int64_t n : o.transitions) {
+    ServiceLoadPoint p;
+    p.transitions = n;
+    p.coordinator_rss_mb_before =
+        static_cast<double>(cluster->CoordinatorResidentBytes()) / (1 << 20);
+    std::atomic<bool> done{false};
+    std::atomic<int64_t> peak{cluster->CoordinatorResidentBytes()};
+    std::thread sampler([&] {
+      while (!done.load()) {
+        const int64_t rss = cluster->CoordinatorResidentBytes();
+        if (rss > peak.load()) peak.store(rss);
+        std::this_thread::sleep_for(milliseconds(20));
+      }
+    });
+    std::vector<absl::Status> results(o.trainers);
+    std::vector<double> seconds_of(o.trainers, 0);
+    std::vector<std::thread> trainers;
+    const Clock::time_point start = Clock::now();
+    for (int t = 0; t < o.trainers; ++t) {
+      trainers.emplace_back([&, t] {
+        const bool slow = t < o.slow_readers;
+        RemoteSynthesisRequest request;
+        request.model = "stream";
+        request.num_transitions = n;
+        request.seed = o.seed + 1000 + static_cast<uint64_t>(t);
+        request.options = job;
+        int64_t received = 0;
+        const absl::StatusOr<RemoteSynthesisSummary> summary = clients[t]->Synthesize(
+            request,
+            [&](const TransitionBatch& run, int64_t) {
+              received += run.size();
+              if (slow) {  // read no faster than slow_reader_rate
+                const auto due =
+                    start +
+                    std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(
+                        static_cast<double>(received) / o.slow_reader_rate));
+                std::this_thread::sleep_until(due);
+              }
+              return absl::OkStatus();
+            },
+            milliseconds(3600 * 1000));
+        seconds_of[t] = SecondsSince(start);
+        results[t] = summary.ok() && received != n
+                         ? absl::InternalError(absl::StrCat("stream ", t, " delivered ", received,
+                                                            " transitions, expected ", n))
+                         : summary.status();
+      });
+    }
+    for (std::thread& t : trainers) t.join();
+    p.seconds = SecondsSince(start);
+    done.store(true);
+    sampler.join();
+    p.coordinator_rss_mb_peak = static_cast<double>(peak.load()) / (1 << 20);
+    for (int t = 0; t < o.trainers; ++t) {
+      if (!results[t].ok()) {
+        return absl::Status(results[t].code(),
+                            absl::StrCat("trainer ", t, " (N = ", n, "): ", results[t].message()));
+      }
+      ++p.exact_streams;
+      double& slowest =
+          t < o.slow_readers ? p.slowest_slow_reader_seconds : p.slowest_fast_reader_seconds;
+      slowest = std::max(slowest, seconds_of[t]);
+    }
+    p.transitions_per_s = static_cast<double>(n) * o.trainers / p.seconds;
     points.push_back(p);
   }
   return points;

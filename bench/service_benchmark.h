@@ -117,6 +117,38 @@ struct ServiceScalePoint {
 [[nodiscard]] absl::StatusOr<std::vector<ServiceScalePoint>> RunServiceScaleBenchmark(
     const ServiceScaleOptions& options);
 
+// Load (issue 14 item 7): one coordinator (with `coordinator_flags`, e.g. smaller byte budgets)
+// and `workers` one-slot, one-thread workers on the tiny streaming checkpoint; for each N in
+// `transitions`, in this order and on the same processes, `trainers` concurrent Synthesize calls
+// of N transitions each (own channel, own seed), `slow_readers` of them reading at most
+// `slow_reader_rate` transitions per second. Every stream is checked exact by the client
+// (N rows in order, the summary agreeing); the coordinator's resident set is sampled every 20 ms.
+struct ServiceLoadOptions {
+  int trainers = 64;                 // >= 1 (the coordinator's --max-requests is 64 by default)
+  int slow_readers = 8;              // in [0, trainers]
+  double slow_reader_rate = 200000;  // transitions per second, > 0
+  int workers = 2;                   // >= 1
+  std::vector<int64_t> transitions = {10000, 1000000};  // each >= 1
+  int64_t states_per_job = 32;  // K; jobs are K × 8 noises × 32 transitions
+  std::vector<std::string> coordinator_flags;
+  uint64_t seed = 1;
+  std::string bin_dir;  // "" = ours
+};
+
+struct ServiceLoadPoint {
+  int64_t transitions = 0;  // per request
+  int exact_streams = 0;    // of `trainers`
+  double seconds = 0;       // first call to last summary
+  double slowest_fast_reader_seconds = 0, slowest_slow_reader_seconds = 0;
+  double transitions_per_s = 0;  // all streams together
+  double coordinator_rss_mb_before = 0, coordinator_rss_mb_peak = 0;
+};
+
+// INVALID_ARGUMENT naming the option; FAILED_PRECONDITION when a process does not come up; the
+// first stream's error otherwise.
+[[nodiscard]] absl::StatusOr<std::vector<ServiceLoadPoint>> RunServiceLoadBenchmark(
+    const ServiceLoadOptions& options);
+
 // Runs the three measurements. INVALID_ARGUMENT naming the option when one is out of range;
 // FAILED_PRECONDITION when a binary is missing or a process does not come up (its stderr quoted);
 // otherwise the first error of a run.

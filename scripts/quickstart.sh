@@ -144,6 +144,7 @@ print(f"step length      {analysis['step_length_ratio']:.2f}x the dataset's ({an
 print(f"throughput       {rate.group(1) if rate else '?'} transitions/s through coordinator + 2 workers")
 print(f"files            {sys.argv[1].rsplit('/', 1)[0]}/aug.hdf5, trajectories.png")
 PY
+echo "python           the same stream read by rtdiff.Client into numpy, bit-identical (the one-liner in step 4b; docs/python.md)"
 if [ "$INSECURE" = 1 ]; then
   echo "security         none: plaintext on loopback (RTDIFF_QUICKSTART_INSECURE=1)"
 else

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
 #include "bench/agent_benchmark.h"
 #include "bench/sampler_benchmark.h"
 #include "bench/service_benchmark.h"
@@ -148,7 +149,9 @@ struct ServiceFlags {
   bool json = false;
   std::vector<int> scale;  // --scale: run the capacity measurement instead
   int64_t scale_jobs = 400;
-  std::string python_dir;  // --python: also read the stream with the Python client
+  std::string python_dir;   // --python: also read the stream with the Python client
+  ServiceLoadOptions load;  // --load: the load measurement instead
+  int64_t load_request_buffer_mb = 0, load_buffer_mb = 0;  // 0 = the coordinator's defaults
 };
 
 absl::Status RunServiceScale(const ServiceFlags& f) {
@@ -191,8 +194,70 @@ absl::Status RunServiceScale(const ServiceFlags& f) {
   return absl::OkStatus();
 }
 
+absl::Status RunServiceLoad(const ServiceFlags& f) {
+  ServiceLoadOptions o = f.load;
+  o.seed = f.options.seed;
+  if (o.slow_readers < 0 || o.slow_readers > o.trainers) {
+    return UsageError("--load-slow", absl::StrCat("must be in [0, --load], got ", o.slow_readers));
+  }
+  if (!(o.slow_reader_rate > 0)) {
+    return UsageError("--load-slow-rate", absl::StrCat("must be > 0, got ", o.slow_reader_rate));
+  }
+  if (o.workers < 1) {
+    return UsageError("--load-workers", absl::StrCat("must be >= 1, got ", o.workers));
+  }
+  for (int64_t n : o.transitions) {
+    if (n < 1) return UsageError("--load-transitions", absl::StrCat("must be > 0, got ", n));
+  }
+  for (auto [flag, value] : {std::pair{"--request-buffer-mb", f.load_request_buffer_mb},
+                             std::pair{"--buffer-mb", f.load_buffer_mb}}) {
+    if (value < 0) {
+      return UsageError(absl::StrCat("--load", std::string(flag).substr(1)),
+                        absl::StrCat("must be >= 0, got ", value));
+    }
+    if (value > 0)
+      o.coordinator_flags.insert(o.coordinator_flags.end(), {flag, absl::StrCat(value)});
+  }
+  if (o.trainers > 64)
+    o.coordinator_flags.insert(o.coordinator_flags.end(),
+                               {"--max-requests", absl::StrCat(o.trainers)});
+  RTDIFF_ASSIGN_OR_RETURN(const std::vector<ServiceLoadPoint> points, RunServiceLoadBenchmark(o));
+  std::printf(
+      "service load: %d concurrent trainers (%d reading at most %.0f transitions/s), %d one-slot "
+      "workers, tiny jobs of %lld transitions; coordinator flags: %s\n",
+      o.trainers, o.slow_readers, o.slow_reader_rate, o.workers,
+      static_cast<long long>(o.states_per_job * 8 * 32),
+      o.coordinator_flags.empty() ? "defaults" : absl::StrJoin(o.coordinator_flags, " ").c_str());
+  std::printf("  %10s %7s %9s %12s %12s %11s %12s %12s\n", "N", "exact", "seconds", "fast max s",
+              "slow max s", "Mtrans/s", "RSS MB pre", "RSS MB peak");
+  nlohmann::json all = nlohmann::json::array();
+  for (const ServiceLoadPoint& p : points) {
+    std::printf("  %10lld %4d/%-2d %9.2f %12.2f %12.2f %11.3f %12.1f %12.1f\n",
+                static_cast<long long>(p.transitions), p.exact_streams, o.trainers, p.seconds,
+                p.slowest_fast_reader_seconds, p.slowest_slow_reader_seconds,
+                p.transitions_per_s / 1e6, p.coordinator_rss_mb_before, p.coordinator_rss_mb_peak);
+    all.push_back({{"transitions", p.transitions},
+                   {"trainers", o.trainers},
+                   {"slow_readers", o.slow_readers},
+                   {"exact_streams", p.exact_streams},
+                   {"seconds", p.seconds},
+                   {"slowest_fast_reader_seconds", p.slowest_fast_reader_seconds},
+                   {"slowest_slow_reader_seconds", p.slowest_slow_reader_seconds},
+                   {"transitions_per_s", p.transitions_per_s},
+                   {"coordinator_rss_mb_before", p.coordinator_rss_mb_before},
+                   {"coordinator_rss_mb_peak", p.coordinator_rss_mb_peak}});
+  }
+  if (points.size() >= 2) {
+    std::printf("  peak RSS, largest N minus smallest: %+.1f MB\n",
+                points.back().coordinator_rss_mb_peak - points.front().coordinator_rss_mb_peak);
+  }
+  if (f.json) std::printf("%s\n", all.dump().c_str());
+  return absl::OkStatus();
+}
+
 absl::Status RunService(const ServiceFlags& f) {
   if (!f.scale.empty()) return RunServiceScale(f);
+  if (f.load.trainers > 0) return RunServiceLoad(f);
   const ServiceBenchOptions& o = f.options;
   if (o.workers < 1) return UsageError("--workers", absl::StrCat("must be >= 1, got ", o.workers));
   if (o.threads < 0) {
@@ -413,6 +478,32 @@ void RegisterBenchCommands(CLI::App& app, int* exit_code) {
       ->delimiter(',');
   service->add_option("--scale-jobs", sf->scale_jobs, "Jobs per --scale point")
       ->default_val(sf->scale_jobs);
+  sf->load.trainers = 0;  // off unless --load
+  service
+      ->add_option("--load", sf->load.trainers,
+                   "Instead: this many concurrent trainers streaming at once, for each "
+                   "--load-transitions N, on one coordinator (its RSS sampled)")
+      ->check(CLI::Range(1, 4096));
+  service->add_option("--load-slow", sf->load.slow_readers, "Of them, slow readers")
+      ->default_val(sf->load.slow_readers);
+  service
+      ->add_option("--load-slow-rate", sf->load.slow_reader_rate,
+                   "Transitions per second a slow reader takes at most")
+      ->default_val(sf->load.slow_reader_rate);
+  service->add_option("--load-workers", sf->load.workers, "Workers (one slot, one thread each)")
+      ->default_val(sf->load.workers);
+  service
+      ->add_option("--load-transitions", sf->load.transitions,
+                   "Transitions per request, one run each, in order (default 10000,1000000)")
+      ->delimiter(',');
+  service
+      ->add_option("--load-request-buffer-mb", sf->load_request_buffer_mb,
+                   "The coordinator's --request-buffer-mb (0 = its default)")
+      ->default_val(0);
+  service
+      ->add_option("--load-buffer-mb", sf->load_buffer_mb,
+                   "The coordinator's --buffer-mb (0 = its default)")
+      ->default_val(0);
   service->callback([sf, exit_code] { *exit_code = ReportAndExitCode(RunService(*sf)); });
 
   auto af = std::make_shared<AgentFlags>();
