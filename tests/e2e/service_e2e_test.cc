@@ -936,6 +936,24 @@ TEST_F(ServiceE2eTest, BenchServiceRunsItsClusterAndReportsItsFields) {
   EXPECT_NE(Slurp(log).find("--workers"), std::string::npos) << Slurp(log);
   EXPECT_EQ(RunCli({"bench", "service", "--model", Path("no-such-model")}, log, seconds(30)), 1);
   EXPECT_NE(Slurp(log).find("no-such-model"), std::string::npos) << Slurp(log);
+  EXPECT_EQ(RunCli({"bench", "service", "--python", Path("")}, log, seconds(30)), 2);
+  EXPECT_NE(Slurp(log).find("--python"), std::string::npos) << Slurp(log);
+
+  // --load: every concurrent stream exact at every N, one JSON point per N.
+  EXPECT_EQ(RunCli({"bench", "service", "--load", "4", "--load-slow", "5"}, log, seconds(30)), 2);
+  EXPECT_NE(Slurp(log).find("--load-slow"), std::string::npos) << Slurp(log);
+  ChildProcess load(kRtdiff,
+                    {"bench", "service", "--load", "4", "--load-slow", "1", "--load-transitions",
+                     "1000,20000", "--load-slow-rate", "50000", "--json"},
+                    Path("bench-load.err"));
+  std::string last;
+  for (std::string line; !(line = load.ReadLine(seconds(300))).empty();) last = line;
+  EXPECT_EQ(load.Wait(seconds(30)), 0) << load.Stderr();
+  EXPECT_NE(last.find("\"transitions\":1000,"), std::string::npos) << last;
+  EXPECT_NE(last.find("\"transitions\":20000,"), std::string::npos) << last;
+  const size_t exact = last.find("\"exact_streams\":4,");
+  EXPECT_NE(exact, std::string::npos) << last;
+  EXPECT_NE(exact, last.rfind("\"exact_streams\":4,")) << "both points exact: " << last;
 }
 
 }  // namespace
