@@ -1,12 +1,16 @@
 #include "bench/service_benchmark.h"
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <signal.h>
 #include <sys/resource.h>
+#include <sys/socket.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -103,13 +107,17 @@ class Cluster {
           std::vector<std::string>{"--coordinator", cluster->target_, "--threads",
                                    std::to_string(threads), "--slots", "1", "--cache-dir",
                                    absl::StrCat(work_dir, "/cache-", i), "--worker-id",
-                                   absl::StrCat("bench-", i)},
+                                   absl::StrCat("bench-", i), "--metrics-listen", "127.0.0.1:0"},
           absl::StrCat(work_dir, "/worker-", i, ".log")));
-      if (w->ReadLineStartingWith("rtdiff-worker", seconds(60)).find("registered") ==
-          std::string::npos) {
+      const std::string metrics = w->ReadLineStartingWith("metrics on", seconds(60));
+      const size_t colon = metrics.rfind(':');
+      if (colon == std::string::npos ||
+          w->ReadLineStartingWith("rtdiff-worker", seconds(60)).find("registered") ==
+              std::string::npos) {
         return absl::FailedPreconditionError(
             absl::StrCat("rtdiff-worker ", i, " did not register: ", w->Stderr()));
       }
+      cluster->worker_metrics_ports_.push_back(std::atoi(metrics.c_str() + colon + 1));
     }
     return cluster;
   }
@@ -131,11 +139,44 @@ class Cluster {
     for (const auto& w : workers_) total += w->CpuSeconds();
     return total;
   }
+  // Each worker's rtdiff_worker_job_duration_seconds_sum (seconds spent sampling), from its
+  // /metrics; -1 for a worker that does not answer.
+  std::vector<double> WorkersSamplingSeconds() const {
+    std::vector<double> out;
+    for (int port : worker_metrics_ports_) {
+      const std::string text = HttpGetLocal(port, "/metrics");
+      const std::string key = "\nrtdiff_worker_job_duration_seconds_sum ";
+      const size_t at = text.find(key);
+      out.push_back(at == std::string::npos ? -1 : std::atof(text.c_str() + at + key.size()));
+    }
+    return out;
+  }
 
  private:
   Cluster() = default;
+  // The body of GET `path` from 127.0.0.1:`port` ("" on any error).
+  static std::string HttpGetLocal(int port, const std::string& path) {
+    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    if (fd < 0) return "";
+    sockaddr_in address{};
+    address.sin_family = AF_INET;
+    address.sin_port = htons(static_cast<uint16_t>(port));
+    address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    std::string response;
+    const std::string request = absl::StrCat("GET ", path, " HTTP/1.0\r\n\r\n");
+    if (::connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)) == 0 &&
+        ::write(fd, request.data(), request.size()) == static_cast<ssize_t>(request.size())) {
+      char buffer[4096];
+      for (ssize_t n; (n = ::read(fd, buffer, sizeof(buffer))) > 0;) response.append(buffer, n);
+    }
+    ::close(fd);
+    const size_t body = response.find("\r\n\r\n");
+    return body == std::string::npos ? "" : response.substr(body + 4);
+  }
+
   std::unique_ptr<ChildProcess> coordinator_;
   std::vector<std::unique_ptr<ChildProcess>> workers_;
+  std::vector<int> worker_metrics_ports_;
   std::string target_;
 };
 
@@ -417,6 +458,7 @@ absl::StatusOr<std::vector<ServiceScalePoint>> RunServiceScaleBenchmark(
   }
   if (o.jobs < 1) return absl::InvalidArgumentError("jobs must be >= 1");
   if (o.states_per_job < 1) return absl::InvalidArgumentError("states_per_job must be >= 1");
+  if (o.sampling_steps < 1) return absl::InvalidArgumentError("sampling_steps must be >= 1");
   if (o.bin_dir.empty()) o.bin_dir = OwnDirectory();
   RTDIFF_RETURN_IF_ERROR(ConfigureComputeThreads(1));
   ScratchDir scratch{
@@ -424,11 +466,13 @@ absl::StatusOr<std::vector<ServiceScalePoint>> RunServiceScaleBenchmark(
   fs::remove_all(scratch.path);
   fs::create_directories(scratch.path + "/repo");
   RTDIFF_RETURN_IF_ERROR(
-      WriteUntrainedCheckpoint(scratch.path + "/repo/stream/1", 16, 0, 16, o.seed));
+      o.default_model
+          ? WriteUntrainedCheckpoint(scratch.path + "/repo/stream/1", 1024, 6, 0, o.seed)
+          : WriteUntrainedCheckpoint(scratch.path + "/repo/stream/1", 16, 0, 16, o.seed));
   SynthesisOptions job;
-  job.sampling_steps = 1;
+  job.sampling_steps = o.sampling_steps;
   job.ood_truncation = false;
-  job.noise_control = false;
+  job.noise_control = o.default_model;
   job.states_per_job = o.states_per_job;
   const int64_t per_job = o.states_per_job * job.noises_per_state * 32;
   const double row_mib = static_cast<double>(sizeof(float) * (2 * 4 + 2 + 1) + 2) / (1 << 20);
@@ -455,11 +499,19 @@ absl::StatusOr<std::vector<ServiceScalePoint>> RunServiceScaleBenchmark(
     const double coordinator_cpu = cluster->CoordinatorCpuSeconds();
     const double workers_cpu = cluster->WorkersCpuSeconds();
     const double client_cpu = ProcessCpuSeconds();
+    const std::vector<double> sampling_before = cluster->WorkersSamplingSeconds();
     RemoteSynthesisSummary summary;
     const Clock::time_point start = Clock::now();
     RTDIFF_ASSIGN_OR_RETURN(TransitionBatch batch,
                             client->SynthesizeAll(request, milliseconds(3600 * 1000), &summary));
     p.seconds = SecondsSince(start);
+    const std::vector<double> sampling_after = cluster->WorkersSamplingSeconds();
+    p.min_worker_busy = 1;
+    for (size_t w = 0; w < sampling_after.size(); ++w) {
+      const double busy = (sampling_after[w] - sampling_before[w]) / p.seconds;
+      p.min_worker_busy = std::min(p.min_worker_busy, busy);
+      p.mean_worker_busy += busy / static_cast<double>(sampling_after.size());
+    }
     p.coordinator_cpu_seconds = cluster->CoordinatorCpuSeconds() - coordinator_cpu;
     p.workers_cpu_seconds = cluster->WorkersCpuSeconds() - workers_cpu;
     p.client_cpu_seconds = ProcessCpuSeconds() - client_cpu;

@@ -92,10 +92,18 @@ struct ServiceBenchResult {
 // measured is the coordinator's scheduling and streaming, not sampling. With more workers than
 // cores the workers share the cores, so jobs/s stops growing at the machine, not at the
 // coordinator; coordinator CPU per job is the number that extrapolates.
+//
+// With `default_model`, the jobs are instead the default model's (untrained W1024 depth 6,
+// `sampling_steps` Heun steps, K = `states_per_job`): what "one request over 2 workers against
+// one" means for real jobs. Each point also reports how busy every worker's slot was: its
+// rtdiff_worker_job_duration_seconds_sum (sampling time) over the request's wall time, read from
+// the worker's /metrics before and after.
 struct ServiceScaleOptions {
   std::vector<int> workers = {1, 2, 4, 8, 16};  // each >= 1
   int64_t jobs = 400;                           // per point, >= 1
   int64_t states_per_job = 8;                   // >= 1
+  bool default_model = false;
+  int64_t sampling_steps = 1;  // >= 1
   uint64_t seed = 1;
   std::string bin_dir;  // "" = ours
 };
@@ -110,6 +118,8 @@ struct ServiceScalePoint {
   double coordinator_cpu_ms_per_mb = 0;  // per MiB of transitions streamed to the client
   double coordinator_rss_mb = 0;         // at the end of the request
   double workers_cpu_seconds = 0, client_cpu_seconds = 0;
+  // Sampling seconds / wall seconds of the request, per worker: the least busy and the mean.
+  double min_worker_busy = 0, mean_worker_busy = 0;
 };
 
 // INVALID_ARGUMENT naming the option when one is out of range; FAILED_PRECONDITION when a

@@ -149,6 +149,9 @@ struct ServiceFlags {
   bool json = false;
   std::vector<int> scale;  // --scale: run the capacity measurement instead
   int64_t scale_jobs = 400;
+  bool scale_default_model = false;
+  int64_t scale_steps = 1;
+  int64_t scale_states_per_job = 8;
   std::string python_dir;   // --python: also read the stream with the Python client
   ServiceLoadOptions load;  // --load: the load measurement instead
   int64_t load_request_buffer_mb = 0, load_buffer_mb = 0;  // 0 = the coordinator's defaults
@@ -159,6 +162,16 @@ absl::Status RunServiceScale(const ServiceFlags& f) {
   o.workers = f.scale;
   o.jobs = f.scale_jobs;
   o.seed = f.options.seed;
+  o.default_model = f.scale_default_model;
+  o.sampling_steps = f.scale_steps;
+  o.states_per_job = f.scale_states_per_job;
+  if (o.sampling_steps < 1) {
+    return UsageError("--scale-steps", absl::StrCat("must be > 0, got ", o.sampling_steps));
+  }
+  if (o.states_per_job < 1) {
+    return UsageError("--scale-states-per-job",
+                      absl::StrCat("must be > 0, got ", o.states_per_job));
+  }
   for (int k : o.workers) {
     if (k < 1 || k > 256)
       return UsageError("--scale", absl::StrCat("must be in [1, 256], got ", k));
@@ -166,17 +179,20 @@ absl::Status RunServiceScale(const ServiceFlags& f) {
   if (o.jobs < 1) return UsageError("--scale-jobs", absl::StrCat("must be > 0, got ", o.jobs));
   RTDIFF_ASSIGN_OR_RETURN(const std::vector<ServiceScalePoint> points, RunServiceScaleBenchmark(o));
   std::printf(
-      "service scale: one request of %lld tiny jobs (%lld transitions each, 1 Heun step) per "
+      "service scale: one request of %lld %s jobs (%lld transitions each, %lld Heun steps) per "
       "point, K workers with one slot and one thread each, on %u cores\n",
-      static_cast<long long>(o.jobs), static_cast<long long>(o.states_per_job * 8 * 32),
+      static_cast<long long>(o.jobs), o.default_model ? "default-model (W1024 depth 6)" : "tiny",
+      static_cast<long long>(o.states_per_job * 8 * 32), static_cast<long long>(o.sampling_steps),
       std::max(1u, std::thread::hardware_concurrency()));
-  std::printf("  %4s %9s %12s %13s %15s %14s %9s %12s\n", "K", "jobs/s", "Mtrans/s", "coord CPU s",
-              "coord ms/job", "coord ms/MiB", "coord MB", "workers CPU");
+  std::printf("  %4s %9s %12s %13s %15s %14s %9s %12s %9s %9s\n", "K", "jobs/s", "Mtrans/s",
+              "coord CPU s", "coord ms/job", "coord ms/MiB", "coord MB", "workers CPU", "busy min",
+              "busy avg");
   nlohmann::json all = nlohmann::json::array();
   for (const ServiceScalePoint& p : points) {
-    std::printf("  %4d %9.1f %12.3f %13.3f %15.3f %14.3f %9.1f %12.2f\n", p.workers, p.jobs_per_s,
-                p.transitions_per_s / 1e6, p.coordinator_cpu_seconds, p.coordinator_cpu_ms_per_job,
-                p.coordinator_cpu_ms_per_mb, p.coordinator_rss_mb, p.workers_cpu_seconds);
+    std::printf("  %4d %9.1f %12.3f %13.3f %15.3f %14.3f %9.1f %12.2f %9.3f %9.3f\n", p.workers,
+                p.jobs_per_s, p.transitions_per_s / 1e6, p.coordinator_cpu_seconds,
+                p.coordinator_cpu_ms_per_job, p.coordinator_cpu_ms_per_mb, p.coordinator_rss_mb,
+                p.workers_cpu_seconds, p.min_worker_busy, p.mean_worker_busy);
     all.push_back({{"workers", p.workers},
                    {"jobs", p.jobs},
                    {"transitions", p.transitions},
@@ -188,7 +204,13 @@ absl::Status RunServiceScale(const ServiceFlags& f) {
                    {"coordinator_cpu_ms_per_mb", p.coordinator_cpu_ms_per_mb},
                    {"coordinator_rss_mb", p.coordinator_rss_mb},
                    {"workers_cpu_seconds", p.workers_cpu_seconds},
-                   {"client_cpu_seconds", p.client_cpu_seconds}});
+                   {"client_cpu_seconds", p.client_cpu_seconds},
+                   {"min_worker_busy", p.min_worker_busy},
+                   {"mean_worker_busy", p.mean_worker_busy}});
+  }
+  if (points.size() >= 2) {
+    std::printf("  jobs/s at K=%d over K=%d: %.3f\n", points[1].workers, points[0].workers,
+                points[1].jobs_per_s / points[0].jobs_per_s);
   }
   if (f.json) std::printf("%s\n", all.dump().c_str());
   return absl::OkStatus();
@@ -478,6 +500,15 @@ void RegisterBenchCommands(CLI::App& app, int* exit_code) {
       ->delimiter(',');
   service->add_option("--scale-jobs", sf->scale_jobs, "Jobs per --scale point")
       ->default_val(sf->scale_jobs);
+  service->add_flag("--scale-default-model", sf->scale_default_model,
+                    "--scale with the default model's jobs (untrained W1024 depth 6) instead of "
+                    "tiny ones");
+  service->add_option("--scale-steps", sf->scale_steps, "Heun steps of the --scale jobs")
+      ->default_val(sf->scale_steps);
+  service
+      ->add_option("--scale-states-per-job", sf->scale_states_per_job,
+                   "K of the --scale jobs (8 noises and 32 steps each)")
+      ->default_val(sf->scale_states_per_job);
   sf->load.trainers = 0;  // off unless --load
   service
       ->add_option("--load", sf->load.trainers,
