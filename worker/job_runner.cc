@@ -1,5 +1,6 @@
 #include "worker/job_runner.h"
 
+#include <pthread.h>
 #include <spdlog/spdlog.h>
 
 #include <chrono>
@@ -182,6 +183,8 @@ void JobRunner::CompleteCancelled(const std::vector<std::shared_ptr<Job>>& jobs)
 }
 
 void JobRunner::PoolLoop() {
+  // Named for top -H, gdb and the fault tests (which find and stop this thread).
+  pthread_setname_np(pthread_self(), "rtdiff-job");
   while (true) {
     std::shared_ptr<Job> job;
     {

@@ -10,12 +10,15 @@
 //         a 256-row job costs ~30 ms, so jobs run long enough to be killed or cancelled mid-way.
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/ptrace.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -525,6 +528,52 @@ TEST_F(ServiceE2eTest, ASigstoppedWorkerIsDroppedItsJobRerunAndItRejoinsAfterSig
   EXPECT_TRUE(
       WaitFor([&] { return MetricValue(CoordinatorMetrics(), "rtdiff_workers_connected") == 2; },
               seconds(30)));
+}
+
+// The thread ids of `pid`'s threads named `name` (/proc/PID/task/TID/comm).
+std::vector<pid_t> ThreadsNamed(pid_t pid, const std::string& name) {
+  std::vector<pid_t> out;
+  std::error_code ec;
+  for (const auto& task : fs::directory_iterator(absl::StrCat("/proc/", pid, "/task"), ec)) {
+    std::ifstream comm(task.path() / "comm");
+    std::string line;
+    if (std::getline(comm, line) && line == name) {
+      out.push_back(static_cast<pid_t>(std::stol(task.path().filename().string())));
+    }
+  }
+  return out;
+}
+
+// A hung job thread: the worker process stays up and keeps heartbeating, but its job thread is
+// frozen (ptrace-stopped from here, the rest of the process untouched), so the job assigned to
+// it never makes progress. Its lease (--job-lease-seconds 2) expires, the job is re-run on the
+// other worker, the stream is exact; released afterwards, the late result is dropped.
+TEST_F(ServiceE2eTest, AHungJobThreadLosesItsLeaseAndTheJobIsRerunElsewhere) {
+  // The lease must outlast a checkpoint load and a Heun step of the slow model on a loaded
+  // machine: both workers are warmed first, and 3 s is ~10 steps.
+  StartCoordinator(Path("repo"), 0, {"--job-lease-seconds", "3"});
+  Worker& hung = StartWorker();
+  StartWorker();
+  ASSERT_TRUE(client_->SynthesizeAll(SlowRequest(2 * 4096, 2, 16), milliseconds(120000)).ok());
+  const pid_t pid = hung.process->pid();
+  const std::vector<pid_t> job_threads = ThreadsNamed(pid, "rtdiff-job");
+  ASSERT_EQ(job_threads.size(), 1u) << "one slot, one job thread named rtdiff-job";
+  const pid_t tid = job_threads[0];
+  ASSERT_EQ(::ptrace(PTRACE_SEIZE, tid, nullptr, nullptr), 0) << std::strerror(errno);
+  ASSERT_EQ(::ptrace(PTRACE_INTERRUPT, tid, nullptr, nullptr), 0) << std::strerror(errno);
+  int status = 0;
+  ASSERT_EQ(::waitpid(tid, &status, __WALL), tid);  // stopped while idle (no lock held)
+  const RemoteSynthesisRequest request = SlowRequest(6 * 4096 - 100, 24, 16);
+  auto got = client_->SynthesizeAll(request, milliseconds(240000));
+  const double expired =
+      MetricValue(CoordinatorMetrics(), R"(rtdiff_jobs_total{status="expired"})");
+  const double connected = MetricValue(CoordinatorMetrics(), "rtdiff_workers_connected");
+  ::ptrace(PTRACE_DETACH, tid, nullptr, nullptr);  // the thread runs its stale job now
+  ASSERT_TRUE(got.ok()) << got.status();
+  EXPECT_GE(expired, 1) << "the hung thread's job was not re-run on its lease";
+  EXPECT_EQ(connected, 2) << "the worker with the hung thread stayed registered";
+  ExpectSameTransitions(*got, LocalSlow(request), "with a hung job thread");
+  EXPECT_TRUE(hung.process->running());
 }
 
 TEST_F(ServiceE2eTest, APartitionedWorkerIsDroppedAndRejoinsWhenThePartitionHeals) {
