@@ -109,7 +109,18 @@ absl::Status DocFields::FieldError(const std::string& field, const std::string& 
 
 absl::Status DocFields::TypeError(const std::string& field, const char* expected,
                                   const json& got) const {
-  std::string shown = got.is_binary() ? "a byte string" : got.dump();
+  // Described, not dumped, when large; a string is shown with invalid UTF-8 replaced (a plain
+  // dump() throws on it: a fuzzed OOD-detector file did that and terminated the worker).
+  std::string shown;
+  if (got.is_binary()) {
+    shown = "a byte string";
+  } else if (got.is_array()) {
+    shown = absl::StrCat("an array of ", got.size(), " elements");
+  } else if (got.is_object()) {
+    shown = absl::StrCat("a map of ", got.size(), " entries");
+  } else {
+    shown = got.dump(-1, ' ', false, json::error_handler_t::replace);
+  }
   if (shown.size() > 40) shown = shown.substr(0, 40) + "...";
   return FieldError(field, absl::StrCat("must be ", expected, ", got ", shown));
 }

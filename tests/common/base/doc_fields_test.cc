@@ -44,6 +44,20 @@ TEST(DocFieldsTest, EveryErrorNamesTheSourceAndTheField) {
               "field 'layers[2].in' must be in [1, 4], got 0");
 }
 
+// A mistyped value is described in the error without throwing: invalid UTF-8 in a string (which
+// a plain json::dump() throws on; found by fuzz_ood_detector), and large arrays and maps
+// described by size rather than dumped.
+TEST(DocFieldsTest, AMistypedValueIsDescribedEvenWhenItIsNotValidUtf8) {
+  const json doc = {{"bad", std::string("\xff\xfe not utf-8")},
+                    {"big", json::array({1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15})},
+                    {"map", {{"a", 1}, {"b", 2}}}};
+  const DocFields r("f.bin", doc);
+  ExpectError(r.Numbers<double>("bad").status(), "field 'bad' must be");
+  ExpectError(r.Number("bad").status(), "field 'bad' must be a number, got \"");
+  ExpectError(r.Int("big").status(), "field 'big' must be an integer, got an array of 15 elements");
+  ExpectError(r.String("map").status(), "got a map of 2 entries");
+}
+
 TEST(DocFieldsTest, TruncatedCborAndBadJsonAreRefusedNamingTheSource) {
   const std::vector<uint8_t> cbor = json::to_cbor(json{{"format", "x"}, {"v", {1, 2, 3}}});
   const std::string truncated(cbor.begin(), cbor.end() - 2);
