@@ -3,6 +3,7 @@ and rtdiff-worker on loopback (separate processes), and the `rtdiff` CLI, all fr
 directory named by RTDIFF_BUILD_DIR (the package itself is imported from <build>/python)."""
 import os
 import re
+import socket
 import subprocess
 import sys
 import time
@@ -25,6 +26,15 @@ def rtdiff_cli(*args, check=True):
                                                               run.returncode, run.stdout,
                                                               run.stderr))
     return run
+
+
+def free_port():
+    """A loopback port nothing listens on (bound and released: free until someone takes it)."""
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
 
 
 class Process:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import rtdiff
-from conftest import PYTHON_DIR, rtdiff_cli
+from conftest import PYTHON_DIR, free_port, rtdiff_cli
 
 FAST = dict(sampling_steps=4)
 
@@ -125,9 +125,7 @@ def test_errors_carry_the_grpc_code_and_the_servers_message(service):
 
 
 def test_an_unreachable_server_is_unavailable_after_the_timeout():
-    with socket_port() as port:
-        pass  # the port is free again: nothing listens there
-    client = rtdiff.Client("127.0.0.1:%d" % port, timeout=1.0)
+    client = rtdiff.Client("127.0.0.1:%d" % free_port(), timeout=1.0)
     with pytest.raises(rtdiff.RtdiffError) as e:
         client.list_models()
     assert e.value.code == grpc.StatusCode.UNAVAILABLE
@@ -173,19 +171,6 @@ def test_save_hdf5_is_d4rls_layout_and_rtdiff_reads_it(service, tmp_path):
     assert "400" in inspect.stdout
 
 
-class socket_port:
-    """A free loopback port (bound while inside the block)."""
-
-    def __enter__(self):
-        import socket
-        self.s = socket.socket()
-        self.s.bind(("127.0.0.1", 0))
-        return self.s.getsockname()[1]
-
-    def __exit__(self, *exc):
-        self.s.close()
-
-
 def test_pip_installs_the_package_from_its_source_folder(service, tmp_path):
     """`pip install client/python` (offline, Debian's pip and setuptools) generates the stubs;
     the installed package talks to the service."""
@@ -214,7 +199,7 @@ def test_a_stream_cut_by_a_coordinator_sigkill_resumes_with_the_same_rows(repo, 
     """SIGKILL the coordinator mid-stream and start a new one on the same port: the Python stream
     resumes (SynthesizeRequest.resume) and yields exactly the rows of an uninterrupted stream."""
     from conftest import BIN, Process
-    port = socket_port_number()
+    port = free_port()
     coordinator_args = [os.path.join(BIN, "rtdiff-coordinator"), "--listen",
                         "127.0.0.1:%d" % port, "--model-repo", str(repo), "--heartbeat-ms", "300"]
     coordinator = Process(coordinator_args, str(tmp_path / "coordinator-1.log"))
@@ -252,11 +237,3 @@ def test_a_stream_cut_by_a_coordinator_sigkill_resumes_with_the_same_rows(repo, 
         if second is not None:
             second.stop()
 
-
-def socket_port_number():
-    import socket
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port

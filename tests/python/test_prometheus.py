@@ -4,7 +4,6 @@ import json
 import os
 import re
 import shutil
-import socket
 import subprocess
 import time
 import urllib.parse
@@ -13,6 +12,7 @@ import urllib.request
 import pytest
 
 import rtdiff
+from conftest import free_port
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 DEPLOY = os.path.abspath(os.path.join(HERE, "..", "..", "deploy"))
@@ -41,14 +41,6 @@ def test_promtool_accepts_the_rules_and_their_unit_tests_pass():
 def dashboard_exprs():
     panels = json.load(open(DASHBOARD))["panels"]
     return [t["expr"] for p in panels for t in p["targets"]]
-
-
-def free_port():
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def api(port, path, **params):
