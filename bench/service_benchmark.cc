@@ -391,20 +391,26 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
   stream.seed = o.seed;
   stream.options = stream_options;
   int64_t received = 0;
+  // One C++ read of the stream into `received` (and result.stream_messages); its status.
+  auto read_stream = [&] {
+    received = 0;
+    result.stream_messages = 0;
+    return client
+        ->Synthesize(
+            stream,
+            [&](const TransitionBatch& run, int64_t) {
+              received += run.size();
+              ++result.stream_messages;
+              return absl::OkStatus();
+            },
+            milliseconds(3600 * 1000))
+        .status();
+  };
   const double coordinator_cpu = cluster->CoordinatorCpuSeconds();
   const double workers_cpu = cluster->WorkersCpuSeconds();
   const double client_cpu = ProcessCpuSeconds();
   start = Clock::now();
-  RTDIFF_RETURN_IF_ERROR(client
-                             ->Synthesize(
-                                 stream,
-                                 [&](const TransitionBatch& run, int64_t) {
-                                   received += run.size();
-                                   ++result.stream_messages;
-                                   return absl::OkStatus();
-                                 },
-                                 milliseconds(3600 * 1000))
-                             .status());
+  RTDIFF_RETURN_IF_ERROR(read_stream());
   result.stream_seconds = SecondsSince(start);
   result.stream_cpu_seconds_coordinator = cluster->CoordinatorCpuSeconds() - coordinator_cpu;
   result.stream_cpu_seconds_workers = cluster->WorkersCpuSeconds() - workers_cpu;
@@ -427,17 +433,8 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
       result.python_stream_cpu_seconds_client = py.cpu_seconds;
     }
     if (round == 1) break;
-    received = 0;
     start = Clock::now();
-    RTDIFF_RETURN_IF_ERROR(client
-                               ->Synthesize(
-                                   stream,
-                                   [&](const TransitionBatch& run, int64_t) {
-                                     received += run.size();
-                                     return absl::OkStatus();
-                                   },
-                                   milliseconds(3600 * 1000))
-                               .status());
+    RTDIFF_RETURN_IF_ERROR(read_stream());
     cpp_best = std::min(cpp_best, SecondsSince(start));
   }
   result.cpp_best_stream_transitions_per_s = o.stream_transitions / cpp_best;
