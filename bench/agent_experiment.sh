@@ -37,6 +37,11 @@
 #                                       side ran at 11.9 steps/s each, one alone at 29.5, so
 #                                       serial is 1.2x faster in total (memory bandwidth)
 #   RTDIFF_EXP_TABLE_ONLY      1 = only rebuild the tables from what exists
+#   RTDIFF_EXP_TABLE           name of a second table (own markers in results_md, own summary
+#                              file), for a run over other conditions, e.g. the isolating ones:
+#     RTDIFF_EXP_TABLE=isolation RTDIFF_EXP_ENVS=maze2d-umaze RTDIFF_EXP_ALGOS=iql \
+#     RTDIFF_EXP_CONDITIONS="none rtdiff rtdiff-envr rtdiff-share25 rtdiff-dism1" \
+#     bash bench/agent_experiment.sh build out/agent_experiment
 set -euo pipefail
 BUILD_DIR="${1:-build}"
 OUT="${2:-out/agent_experiment}"
@@ -56,6 +61,7 @@ PARALLEL="${RTDIFF_EXP_PARALLEL:-2}"
 TRAIN_PARALLEL="${RTDIFF_EXP_TRAIN_PARALLEL:-1}"
 CONDITIONS="${RTDIFF_EXP_CONDITIONS:-none transition forward forward+det rtdiff rtdiff-sim}"
 TABLE_ONLY="${RTDIFF_EXP_TABLE_ONLY:-0}"
+TABLE="${RTDIFF_EXP_TABLE:-}"
 RTDIFF="$(cd "$BUILD_DIR" && pwd)/bin/rtdiff"
 mkdir -p "$OUT"
 touch "$OUT/phases.txt"  # appended per phase; a re-run that skips finished work keeps the max
@@ -177,9 +183,12 @@ phase rl_runs "$t0"
 fi
 
 echo "== 5. Tables -> $RESULTS_MD"
-/usr/bin/python3 - "$OUT" "$RESULTS_MD" "$ENVS" "$ALGOS" "$CONDITIONS" "$SEEDS" <<PY
+/usr/bin/python3 - "$OUT" "$RESULTS_MD" "$TABLE" "$ENVS" "$ALGOS" "$CONDITIONS" "$SEEDS" <<PY
 import json, math, os, random, sys
-out, md, envs, algos, conds, seeds = sys.argv[1], sys.argv[2], *[a.split() for a in sys.argv[3:]]
+out, md, table = sys.argv[1:4]
+envs, algos, conds, seeds = [a.split() for a in sys.argv[4:]]
+marker = "agent-experiment" + (f"-{table}" if table else "")
+title = "Offline RL on real + synthetic data" + (f": {table}" if table else "")
 budget = dict(data_steps=$DATA_STEPS, diffusion_steps=$DIFFUSION_STEPS, width=$WIDTH, depth=$DEPTH,
               synthetic=$SYNTHETIC, updates=$UPDATES, eval_every=$EVAL_EVERY,
               eval_episodes=$EVAL_EPISODES, parallel=$PARALLEL)
@@ -221,8 +230,8 @@ names = {"none": "no augmentation", "transition": "transition-level (SynthER-sty
          "rtdiff-envr": "RTDiff, \`--rewards env\`", "rtdiff-share25": "RTDiff, synthetic share 0.25",
          "rtdiff-dism1": "RTDiff, dis_M 1.0"}
 state = "complete" if done == planned else f"PARTIAL: {done} of {planned} runs done"
-lines = ["<!-- agent-experiment:begin (written by bench/agent_experiment.sh; edits here are replaced) -->",
-         "", "### Offline RL on real + synthetic data (issues 6 and 11)", "",
+lines = [f"<!-- {marker}:begin (written by bench/agent_experiment.sh; edits here are replaced) -->",
+         "", f"### {title} (issues 6 and 11)", "",
          f"State: **{state}**. D4RL normalized score of the last evaluation ({budget['eval_episodes']} "
          "episodes), mean ± std over the seeds done (n); *last 3*: the mean of the last three "
          "evaluations; *Δ*: the difference of the final means from no augmentation, with a 95% "
@@ -288,18 +297,23 @@ lines += ["", "Budgets (one run of the script on this 2-core machine):", "",
           f"- RL: {budget['updates']:,} updates per run (CORL: 1,000,000), evaluation every {budget['eval_every']:,} updates "
           f"with {budget['eval_episodes']} episodes; {budget['parallel']} runs at once"
           + (f", {mean(ups):.0f} updates/s per run on average" if ups else ""),
-          "- wall time: " + ", ".join(f"{k.replace('_', ' ')} {int(v) // 60} min {int(v) % 60} s" for k, v in phases.items()),
-          "", "<!-- agent-experiment:end -->"]
+          # A phase's time is the longest sitting that ran it (0 = every sitting found it done);
+          # RL runs span sittings, so their time is the sum of the runs' own wall times.
+          "- wall time: " + ", ".join(f"{k.replace('_', ' ')} {int(v) // 60} min {int(v) % 60} s"
+                                      for k, v in phases.items() if k != "rl_runs" and v > 0)
+          + (f"; RL runs {sum(r['wall_seconds'] for reps in runs.values() for r in reps) / 3600:.1f} h "
+             f"summed over the {done} runs done ({budget['parallel']} at once)" if done else ""),
+          "", f"<!-- {marker}:end -->"]
 block = "\n".join(lines) + "\n"
 text = open(md).read() if os.path.exists(md) else ""
-begin, end = text.find("<!-- agent-experiment:begin"), text.find("<!-- agent-experiment:end -->")
+begin, end = text.find(f"<!-- {marker}:begin"), text.find(f"<!-- {marker}:end -->")
 if begin >= 0 and end > begin:
-    text = text[:begin] + block + text[end + len("<!-- agent-experiment:end -->\n"):]
+    text = text[:begin] + block + text[end + len(f"<!-- {marker}:end -->\n"):]
 else:
     text = text.rstrip("\n") + "\n\n" + block
 open(md, "w").write(text)
 summary = {"budget": budget, "phases": phases, "state": state,
            "cells": {"/".join(k): {"final": finals(*k), "last3": last3(*k)} for k in runs}}
-json.dump(summary, open(os.path.join(out, "summary.json"), "w"), indent=1)
+json.dump(summary, open(os.path.join(out, f"summary{'-' + table if table else ''}.json"), "w"), indent=1)
 print(block)
 PY
