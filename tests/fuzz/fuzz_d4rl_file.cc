@@ -126,7 +126,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   } catch (const H5::Exception&) {
     return 0;  // a description libhdf5 cannot write (e.g. a key below a dataset): not a read case
   }
-  const int64_t budgets[] = {64, 4096, rtdiff::kDefaultHdf5ReadBudgetBytes};
+  // The largest budget stays well under the fuzzer's RSS limit (scripts/fuzz.sh: 2 GiB): an
+  // array the budget admits is allocated, so the default (8 GiB) would stop the fuzzer with an
+  // out-of-memory on a legal file instead of testing anything.
+  const int64_t budgets[] = {64, 4096, int64_t{256} << 20};
   const int64_t budget = budgets[in.ConsumeIntegralInRange(0, 2)];
   const absl::StatusOr<rtdiff::Dataset> read = rtdiff::ReadD4rlFile(path, budget);
   if (read.ok()) {
