@@ -231,7 +231,7 @@ names = {"none": "no augmentation", "transition": "transition-level (SynthER-sty
          "rtdiff-dism1": "RTDiff, dis_M 1.0"}
 state = "complete" if done == planned else f"PARTIAL: {done} of {planned} runs done"
 lines = [f"<!-- {marker}:begin (written by bench/agent_experiment.sh; edits here are replaced) -->",
-         "", f"### {title} (issues 6 and 11)", "",
+         "", f"### {title} (issue{'' if table else 's 6 and'} 11)", "",
          f"State: **{state}**. D4RL normalized score of the last evaluation ({budget['eval_episodes']} "
          "episodes), mean ± std over the seeds done (n); *last 3*: the mean of the last three "
          "evaluations; *Δ*: the difference of the final means from no augmentation, with a 95% "
@@ -288,22 +288,27 @@ for env in envs:
         p = os.path.join(out, env, "models", model, "manifest.json")
         if os.path.exists(p):
             train_minutes[f"{env} {model}"] = json.load(open(p))["training"]["seconds"] / 60
-lines += ["", "Budgets (one run of the script on this 2-core machine):", "",
-          f"- dataset: {budget['data_steps']:,} rows per env (D4RL procedure, action noise 0.5, rewards for the evaluation goal)",
-          f"- diffusion: every model W{budget['width']} depth {budget['depth']}, {budget['diffusion_steps']:,} steps at batch 256, "
-          "the default window encoding (transition model horizon 1, trajectory models horizon 32); training minutes "
-          + ", ".join(f"{k} {v:.0f}" for k, v in train_minutes.items()),
-          f"- synthetic: {budget['synthetic']:,} transitions per condition, synthetic share 0.5 of every batch of 256 unless the row says otherwise",
-          f"- RL: {budget['updates']:,} updates per run (CORL: 1,000,000), evaluation every {budget['eval_every']:,} updates "
-          f"with {budget['eval_episodes']} episodes; {budget['parallel']} runs at once"
-          + (f", {mean(ups):.0f} updates/s per run on average" if ups else ""),
-          # A phase's time is the longest sitting that ran it (0 = every sitting found it done);
-          # RL runs span sittings, so their time is the sum of the runs' own wall times.
-          "- wall time: " + ", ".join(f"{k.replace('_', ' ')} {int(v) // 60} min {int(v) % 60} s"
-                                      for k, v in phases.items() if k != "rl_runs" and v > 0)
-          + (f"; RL runs {sum(r['wall_seconds'] for reps in runs.values() for r in reps) / 3600:.1f} h "
-             f"summed over the {done} runs done ({budget['parallel']} at once)" if done else ""),
-          "", f"<!-- {marker}:end -->"]
+rl_hours = sum(r["wall_seconds"] for reps in runs.values() for r in reps) / 3600
+if table:  # a second table over the main one's models and files: its budgets are those
+    lines += ["", f"Budgets: the main table's. RL: {rl_hours:.1f} h summed over the {done} runs done "
+              f"({budget['parallel']} at once).", "", f"<!-- {marker}:end -->"]
+else:
+    lines += ["", "Budgets (one run of the script on this 2-core machine):", "",
+              f"- dataset: {budget['data_steps']:,} rows per env (D4RL procedure, action noise 0.5, rewards for the evaluation goal)",
+              f"- diffusion: every model W{budget['width']} depth {budget['depth']}, {budget['diffusion_steps']:,} steps at batch 256, "
+              "the default window encoding (transition model horizon 1, trajectory models horizon 32); training minutes "
+              + ", ".join(f"{k} {v:.0f}" for k, v in train_minutes.items()),
+              f"- synthetic: {budget['synthetic']:,} transitions per condition, synthetic share 0.5 of every batch of 256 unless the row says otherwise",
+              f"- RL: {budget['updates']:,} updates per run (CORL: 1,000,000), evaluation every {budget['eval_every']:,} updates "
+              f"with {budget['eval_episodes']} episodes; {budget['parallel']} runs at once"
+              + (f", {mean(ups):.0f} updates/s per run on average" if ups else ""),
+              # A phase's time is the longest sitting that ran it (0 = every sitting found it done);
+              # RL runs span sittings, so their time is the sum of the runs' own wall times.
+              "- wall time: " + ", ".join(f"{k.replace('_', ' ')} {int(v) // 60} min {int(v) % 60} s"
+                                          for k, v in phases.items() if k != "rl_runs" and v > 0)
+              + (f"; RL runs {rl_hours:.1f} h "
+                 f"summed over the {done} runs done ({budget['parallel']} at once)" if done else ""),
+              "", f"<!-- {marker}:end -->"]
 block = "\n".join(lines) + "\n"
 text = open(md).read() if os.path.exists(md) else ""
 begin, end = text.find(f"<!-- {marker}:begin"), text.find(f"<!-- {marker}:end -->")
