@@ -282,17 +282,17 @@ for env in envs:
     lines.append(f"- {env}: " + "; ".join(
         f"{algo} {cond} {mean([r['best_score'] for r in runs[(env, algo, cond)]]):.1f}"
         for algo in algos for cond in conds if runs[(env, algo, cond)]))
-train_minutes = {}
-for env in envs:
-    for model in ("transition", "forward", "reverse"):
-        p = os.path.join(out, env, "models", model, "manifest.json")
-        if os.path.exists(p):
-            train_minutes[f"{env} {model}"] = json.load(open(p))["training"]["seconds"] / 60
-rl_hours = sum(r["wall_seconds"] for reps in runs.values() for r in reps) / 3600
+rl_time = (f"RL runs {sum(r['wall_seconds'] for reps in runs.values() for r in reps) / 3600:.1f} h "
+           f"summed over the {done} runs done ({budget['parallel']} at once)")
 if table:  # a second table over the main one's models and files: its budgets are those
-    lines += ["", f"Budgets: the main table's. RL: {rl_hours:.1f} h summed over the {done} runs done "
-              f"({budget['parallel']} at once).", "", f"<!-- {marker}:end -->"]
+    lines += ["", f"Budgets: the main table's. {rl_time}."]
 else:
+    train_minutes = {}
+    for env in envs:
+        for model in ("transition", "forward", "reverse"):
+            p = os.path.join(out, env, "models", model, "manifest.json")
+            if os.path.exists(p):
+                train_minutes[f"{env} {model}"] = json.load(open(p))["training"]["seconds"] / 60
     lines += ["", "Budgets (one run of the script on this 2-core machine):", "",
               f"- dataset: {budget['data_steps']:,} rows per env (D4RL procedure, action noise 0.5, rewards for the evaluation goal)",
               f"- diffusion: every model W{budget['width']} depth {budget['depth']}, {budget['diffusion_steps']:,} steps at batch 256, "
@@ -306,14 +306,14 @@ else:
               # RL runs span sittings, so their time is the sum of the runs' own wall times.
               "- wall time: " + ", ".join(f"{k.replace('_', ' ')} {int(v) // 60} min {int(v) % 60} s"
                                           for k, v in phases.items() if k != "rl_runs" and v > 0)
-              + (f"; RL runs {rl_hours:.1f} h "
-                 f"summed over the {done} runs done ({budget['parallel']} at once)" if done else ""),
-              "", f"<!-- {marker}:end -->"]
+              + (f"; {rl_time}" if done else "")]
+end_tag = f"<!-- {marker}:end -->"
+lines += ["", end_tag]
 block = "\n".join(lines) + "\n"
 text = open(md).read() if os.path.exists(md) else ""
-begin, end = text.find(f"<!-- {marker}:begin"), text.find(f"<!-- {marker}:end -->")
+begin, end = text.find(f"<!-- {marker}:begin"), text.find(end_tag)
 if begin >= 0 and end > begin:
-    text = text[:begin] + block + text[end + len(f"<!-- {marker}:end -->\n"):]
+    text = text[:begin] + block + text[end + len(end_tag) + 1:]
 else:
     text = text.rstrip("\n") + "\n\n" + block
 open(md, "w").write(text)
