@@ -32,6 +32,7 @@
 #   RTDIFF_EXP_EVAL_EPISODES   50       episodes per evaluation (the final one included)
 #   RTDIFF_EXP_SEEDS           "0 1 2"
 #   RTDIFF_EXP_ALGOS           "td3bc iql"
+#   RTDIFF_EXP_SHARE           0.5      synthetic share of every batch (rtdiff-share25: 0.25)
 #   RTDIFF_EXP_PARALLEL        2        RL runs, syntheses and analyses at once (one thread each)
 #   RTDIFF_EXP_TRAIN_PARALLEL  1        diffusion trainings at once: two W512 D4 trainings side by
 #                                       side ran at 11.9 steps/s each, one alone at 29.5, so
@@ -62,6 +63,7 @@ TRAIN_PARALLEL="${RTDIFF_EXP_TRAIN_PARALLEL:-1}"
 CONDITIONS="${RTDIFF_EXP_CONDITIONS:-none transition forward forward+det rtdiff rtdiff-sim}"
 TABLE_ONLY="${RTDIFF_EXP_TABLE_ONLY:-0}"
 TABLE="${RTDIFF_EXP_TABLE:-}"
+SHARE="${RTDIFF_EXP_SHARE:-0.5}"
 RTDIFF="$(cd "$BUILD_DIR" && pwd)/bin/rtdiff"
 mkdir -p "$OUT"
 touch "$OUT/phases.txt"  # appended per phase; a re-run that skips finished work keeps the max
@@ -85,7 +87,9 @@ cond_synth_flags() {
     *) echo "" ;;
   esac
 }
-cond_agent_flags() { [ "$1" = rtdiff-share25 ] && echo "--synthetic-ratio 0.25" || echo ""; }
+# The share is passed explicitly: the tables were measured at SHARE (0.5, SynthER's), which is no
+# longer the trainer's default (0.25 since the confirmation table).
+cond_agent_flags() { [ "$1" = rtdiff-share25 ] && echo "--synthetic-ratio 0.25" || echo "--synthetic-ratio $SHARE"; }
 cond_file() {
   local env="$1" cond="$2"
   [ "$cond" = rtdiff-share25 ] && cond=rtdiff
@@ -191,7 +195,7 @@ marker = "agent-experiment" + (f"-{table}" if table else "")
 title = "Offline RL on real + synthetic data" + (f": {table}" if table else "")
 budget = dict(data_steps=$DATA_STEPS, diffusion_steps=$DIFFUSION_STEPS, width=$WIDTH, depth=$DEPTH,
               synthetic=$SYNTHETIC, updates=$UPDATES, eval_every=$EVAL_EVERY,
-              eval_episodes=$EVAL_EPISODES, parallel=$PARALLEL)
+              eval_episodes=$EVAL_EPISODES, parallel=$PARALLEL, share=$SHARE)
 phases = {}
 for l in open(os.path.join(out, "phases.txt")):
     k, v = l.split()
@@ -298,7 +302,7 @@ else:
               f"- diffusion: every model W{budget['width']} depth {budget['depth']}, {budget['diffusion_steps']:,} steps at batch 256, "
               "the default window encoding (transition model horizon 1, trajectory models horizon 32); training minutes "
               + ", ".join(f"{k} {v:.0f}" for k, v in train_minutes.items()),
-              f"- synthetic: {budget['synthetic']:,} transitions per condition, synthetic share 0.5 of every batch of 256 unless the row says otherwise",
+              f"- synthetic: {budget['synthetic']:,} transitions per condition, synthetic share {budget['share']} of every batch of 256 unless the row says otherwise",
               f"- RL: {budget['updates']:,} updates per run (CORL: 1,000,000), evaluation every {budget['eval_every']:,} updates "
               f"with {budget['eval_episodes']} episodes; {budget['parallel']} runs at once"
               + (f", {mean(ups):.0f} updates/s per run on average" if ups else ""),

@@ -3,7 +3,7 @@
 //
 //   rtdiff agent train --algo td3bc|iql --data F.hdf5 [--synthetic aug.hdf5 |
 //                      --server HOST:PORT --model NAME --num-transitions M --synthesis-seed S]
-//                      [--synthetic-ratio 0.5] --steps N --eval-every K --eval-episodes E
+//                      [--synthetic-ratio 0.25] --steps N --eval-every K --eval-episodes E
 //                      --seed S --out RUN_DIR [--plot] [--json]
 //
 // Draws a progress bar (updates/s, last score, ETA) on a terminal; prints a summary; with --json

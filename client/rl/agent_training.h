@@ -11,9 +11,11 @@
 //     rows of one batch))), and then sample from whatever has arrived. A stream that fails ends the
 //     run with its error; training that finishes first cancels the rest of the stream.
 // Every batch draws exactly round(batch · synthetic_ratio) rows from the synthetic store (0 with
-// no synthetic source). Every `eval_every` updates, and after the last one, the deterministic
-// policy plays `eval_episodes` episodes of the MuJoCo Maze2D env (D4RL resets, the same episode
-// seeds at every evaluation) and is scored with the D4RL normalized score.
+// no synthetic source). The default share is 0.25, not SynthER's 0.5: at 0.5 RTDiff's data made
+// maze2d-umaze IQL worse over 8 seeds, at 0.25 no Maze2D cell (docs/results.md).
+// Every `eval_every` updates, and after the last one, the deterministic policy plays
+// `eval_episodes` episodes of the MuJoCo Maze2D env (D4RL resets, the same episode seeds at every
+// evaluation) and is scored with the D4RL normalized score.
 //
 // The run directory `out_dir` (created if missing) receives:
 //   curve.csv    one row per evaluation: updates, wall_seconds, normalized_score,
@@ -49,17 +51,17 @@ struct TrainingProgress {
 
 struct AgentTrainingOptions {
   AgentAlgo algo = AgentAlgo::kTd3Bc;
-  std::string data;              // D4RL HDF5 file (required)
-  std::string env;               // evaluation env; "" = the data file's env_name
-  std::string synthetic;         // synthetic HDF5 file, or:
-  std::string server;            // coordinator HOST:PORT …
-  TransportOptions transport;    // TLS for `server` (common/rpc/transport.h)
-  std::string token_file;        // bearer token for `server` (SynthesisClient::Create)
-  std::string model;             // … model name[@version] …
-  int64_t num_transitions = 0;   // … transitions to request (M) …
-  uint64_t synthesis_seed = 0;   // … and the request seed
-  int64_t stream_start = 0;      // 0 = the default above
-  double synthetic_ratio = 0.5;  // share of each batch; ignored without a synthetic source
+  std::string data;               // D4RL HDF5 file (required)
+  std::string env;                // evaluation env; "" = the data file's env_name
+  std::string synthetic;          // synthetic HDF5 file, or:
+  std::string server;             // coordinator HOST:PORT …
+  TransportOptions transport;     // TLS for `server` (common/rpc/transport.h)
+  std::string token_file;         // bearer token for `server` (SynthesisClient::Create)
+  std::string model;              // … model name[@version] …
+  int64_t num_transitions = 0;    // … transitions to request (M) …
+  uint64_t synthesis_seed = 0;    // … and the request seed
+  int64_t stream_start = 0;       // 0 = the default above
+  double synthetic_ratio = 0.25;  // share of each batch; ignored without a synthetic source
   int64_t steps = 100000;
   int64_t eval_every = 5000;
   int eval_episodes = 10;

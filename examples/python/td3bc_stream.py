@@ -106,7 +106,7 @@ def main(argv=None):
     p.add_argument("--data", required=True, help="the real dataset (D4RL-layout HDF5)")
     p.add_argument("--env", default="maze2d-umaze")
     p.add_argument("--synthetic", type=int, default=100000, help="synthetic transitions (0: none)")
-    p.add_argument("--synthetic-ratio", type=float, default=0.5)
+    p.add_argument("--synthetic-ratio", type=float, default=0.25)
     p.add_argument("--synthesis-seed", type=int, default=1)
     p.add_argument("--sampling-steps", type=int, default=None, help="Heun steps (server default)")
     p.add_argument("--updates", type=int, default=50000)

@@ -945,7 +945,7 @@ TEST_F(ServiceE2eTest, AgentTrainFillsItsSyntheticBufferFromTheStream) {
   const std::string all = train("agent-all", {"--stream-start", "2000"});
   EXPECT_EQ(number(all, "synthetic_at_start"), 2000) << all;
   EXPECT_EQ(number(all, "synthetic_transitions"), 2000) << all;
-  EXPECT_EQ(number(all, "synthetic_per_batch"), 32) << all;
+  EXPECT_EQ(number(all, "synthetic_per_batch"), 16) << all;  // round(64 · 0.25), the default
   EXPECT_NE(all.find("\"synthetic\":\"stream " + target_ + " model maze seed 3\""),
             std::string::npos)
       << all;
