@@ -441,14 +441,14 @@ void JobScheduler::AssignJobs(Effects& fx) {
       for (; it != end && job == nullptr; ++it) {
         Request& r = it->second;
         if (r.state != RequestState::kActive) continue;
-        if (r.queued_jobs > 0) {  // a retry first
-          for (auto& [index, candidate] : r.jobs) {
-            if (candidate.state == JobState::kQueued) {
-              job = &candidate;
-              break;
-            }
+        for (auto& [index, candidate] : r.jobs) {  // a retry first, if it may go anywhere free
+          if (r.queued_jobs == 0) break;
+          if (candidate.state == JobState::kQueued && PickWorker(candidate) != workers_.end()) {
+            job = &candidate;
+            break;
           }
-        } else if (MayCreateJob(r)) {
+        }
+        if (job == nullptr && MayCreateJob(r)) {
           job = &r.jobs[r.next_job];
           job->index = r.next_job++;
           job->reserved = r.job_bytes_bound;
@@ -463,23 +463,32 @@ void JobScheduler::AssignJobs(Effects& fx) {
       }
     }
     if (job == nullptr) break;
-    // The worker with the most free slots, avoiding the one that just failed this job.
-    Worker* best = nullptr;
-    WorkerSession best_session = 0;
-    for (auto& [session, worker] : workers_) {
-      if (worker.free_slots() <= 0) continue;
-      const bool avoided = job->avoid == session;
-      const bool best_avoided = best != nullptr && job->avoid == best_session;
-      if (best == nullptr || (best_avoided && !avoided) ||
-          (best_avoided == avoided && worker.free_slots() > best->free_slots())) {
-        best = &worker;
-        best_session = session;
-      }
-    }
-    if (best == nullptr) break;
-    StartAttempt(*request, *job, best_session, *best, fx);
+    const auto best = PickWorker(*job);
+    if (best == workers_.end()) break;  // a new job goes anywhere free: the slots are gone
+    StartAttempt(*request, *job, best->first, best->second, fx);
   }
   PublishGauges();
+}
+
+std::map<WorkerSession, JobScheduler::Worker>::iterator JobScheduler::PickWorker(const Job& job) {
+  auto best = workers_.end();
+  bool elsewhere = false;  // a worker other than `job.avoid` that can take jobs at all
+  for (auto it = workers_.begin(); it != workers_.end(); ++it) {
+    const Worker& worker = it->second;
+    if (it->first != job.avoid && !worker.draining &&
+        worker.slots > static_cast<int>(worker.abandoned.size())) {
+      elsewhere = true;
+    }
+    if (worker.free_slots() <= 0) continue;
+    const bool avoided = job.avoid == it->first;
+    const bool best_avoided = best != workers_.end() && job.avoid == best->first;
+    if (best == workers_.end() || (best_avoided && !avoided) ||
+        (best_avoided == avoided && worker.free_slots() > best->second.free_slots())) {
+      best = it;
+    }
+  }
+  if (best != workers_.end() && job.avoid == best->first && elsewhere) return workers_.end();
+  return best;
 }
 
 void JobScheduler::StartAttempt(Request& r, Job& job, WorkerSession session, Worker& worker,

@@ -22,7 +22,8 @@
 //   - A job attempt has the id "<request id>/<job index>/<attempt>" (attempts count from 1).
 //   - A job's result is accepted only when complete (every JobResultChunk up to `last`); the
 //     partial result of a lost worker is discarded and the job re-queued (any free slot: the lost
-//     worker is gone; after a retryable JobFailure another worker is preferred). After
+//     worker is gone; after a failed attempt on a worker that is still there, another worker —
+//     see Placement). After
 //     `max_attempts` attempts the request fails with ABORTED naming the job. A non-retryable
 //     JobFailure fails the request with the worker's code and message (CANCELLED excepted: the
 //     coordinator did not cancel that attempt, so it is retried).
@@ -30,7 +31,7 @@
 //     dropped, its lease expired) are ignored.
 //   - Job leases: an attempt makes progress when its heartbeat progress count grows (see
 //     OnHeartbeat) or a result chunk arrives. One without progress for `job_lease` (checked by
-//     Tick()) is cancelled on its worker and re-queued, preferably elsewhere, even though its
+//     Tick()) is cancelled on its worker and re-queued for another worker, even though its
 //     worker still heartbeats (a hung job thread). Its slot stays counted as busy — the thread
 //     may really be stuck — until the worker stops listing the attempt in its heartbeats or
 //     sends its (ignored) final message.
@@ -46,10 +47,14 @@
 //   - With no worker connected for `no_worker_timeout` (checked by Tick()), unfinished requests
 //     fail with UNAVAILABLE.
 // Placement: free slots go round-robin across requests in admission order, one job per request
-// per turn (a queued retry first, else a new job if the request may create one), so concurrent
-// requests share the slots equally whatever their N; each job goes to the worker with the most
-// free slots. A cancelled attempt frees its slot at once (the worker
-// stops it within one sampling step).
+// per turn (a queued retry that may go to a free slot first, else a new job if the request may
+// create one), so concurrent requests share the slots equally whatever their N; each job goes to
+// the worker with the most free slots. A retry does not go back to the worker of its failed
+// attempt while another worker can take jobs: it waits for that worker's slot (a worker whose job
+// thread hangs before it starts a job lets go of every expired attempt at once, and would
+// otherwise be handed the same job until its attempts are spent); it goes back only when no other
+// worker could run it. A cancelled attempt frees its slot at once (the worker stops it within one
+// sampling step).
 //
 // Thread-safety: thread-safe; one internal mutex guards all state. Calls into WorkerChannel and
 // RequestObserver are made after that mutex is released, so implementations may call back into
@@ -285,6 +290,12 @@ class JobScheduler {
   void Retry(Request& r, Job& job, const absl::Status& why, Effects& fx, bool failed = true)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void AssignJobs(Effects& fx) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // The worker for `job`'s next attempt, the one with the most free slots; end() when none fits.
+  // A retry never goes back to the worker of its last failed attempt while another worker could
+  // run it (not draining, a slot not held by an abandoned attempt): it waits for that worker's
+  // slot, so a worker whose job thread hangs cannot take every attempt of one job.
+  std::map<WorkerSession, Worker>::iterator PickWorker(const Job& job)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void StartAttempt(Request& r, Job& job, WorkerSession session, Worker& worker, Effects& fx)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Ends the attempt's bookkeeping (slot, id map); the job itself is left to the caller.

@@ -445,6 +445,57 @@ TEST_F(JobSchedulerTest, AnAbandonedAttemptHoldsItsSlotUntilTheWorkerStopsListin
   EXPECT_EQ(a->Cancelled().size(), 1u);
 }
 
+// A worker whose job thread hangs while idle never starts the job it is given; when the lease
+// expires it lets go of the attempt at once (a queued job is cancelled on the spot), so its slot
+// is free again while the healthy worker is still busy. The job must wait for the healthy
+// worker: handed back to the hung one, it would spend its attempts there (the e2e hung-thread
+// test failed that way on a loaded machine).
+TEST_F(JobSchedulerTest, AnExpiredJobWaitsForAnotherWorkerInsteadOfGoingBackToItsOwn) {
+  JobSchedulerOptions options;
+  options.job_lease = absl::Seconds(10);
+  options.max_attempts = 2;
+  auto s = Make(options);
+  auto a = AddWorker(*s, 1, 1);
+  auto b = AddWorker(*s, 2, 1);
+  const std::string id = Add(*s, Spec(1000));
+  ASSERT_EQ(a->Assigned(), std::vector<std::string>{"r-1/0/1"});
+  ASSERT_EQ(b->Assigned(), std::vector<std::string>{"r-1/1/1"});
+  for (int64_t step = 1; step <= 2; ++step) {  // B makes progress, A does not
+    now_ += absl::Seconds(6);
+    s->OnHeartbeat(1, Progress({{"r-1/0/1", 0}}));
+    s->OnHeartbeat(2, Progress({{"r-1/1/1", step}}));
+    s->Tick();
+  }
+  EXPECT_EQ(a->Cancelled(), std::vector<std::string>{"r-1/0/1"});
+  s->OnHeartbeat(1, Progress({}));  // A lets go at once: its slot is free, B's is not
+  EXPECT_EQ(a->Assigned(), (std::vector<std::string>{"r-1/0/1", "r-1/2/1"}))
+      << "A's free slot takes a new job, not job 0 again";
+  Complete(*s, 2, "r-1/1/1", JobOutput(1, kTen));
+  EXPECT_EQ(b->LastJob().job_id(), "r-1/0/2") << "job 0 waited for B";
+  Complete(*s, 2, "r-1/0/2", JobOutput(0, kTen));
+  const Drained d = Drain(*s, id);
+  EXPECT_FALSE(d.error.has_value()) << *d.error;
+  ASSERT_EQ(d.batches.size(), 2u);
+  EXPECT_EQ(d.batches[0].batch.observations.data, JobOutput(0, kTen).observations.data);
+}
+
+TEST_F(JobSchedulerTest, ARetryGoesBackToItsWorkerWhenNoOtherCanTakeJobs) {
+  JobSchedulerOptions options;
+  options.job_lease = absl::Seconds(10);
+  auto s = Make(options);
+  auto a = AddWorker(*s, 1, 1);
+  auto b = AddWorker(*s, 2, 1);
+  Add(*s, Spec(1000));
+  ASSERT_EQ(b->Assigned(), std::vector<std::string>{"r-1/1/1"});
+  s->DrainWorker(2);  // B finishes job 1 and takes nothing more
+  now_ += absl::Seconds(11);
+  s->OnHeartbeat(2, Progress({{"r-1/1/1", 5}}));
+  s->Tick();
+  ASSERT_EQ(a->Cancelled(), std::vector<std::string>{"r-1/0/1"});
+  s->OnHeartbeat(1, Progress({}));
+  EXPECT_EQ(a->LastJob().job_id(), "r-1/0/2") << "A is the only worker left to run it";
+}
+
 TEST_F(JobSchedulerTest, ADrainingWorkerGetsNoJobsAndWhatItHandsBackIsNotAFailedAttempt) {
   JobSchedulerOptions options;
   options.max_attempts = 1;
