@@ -435,6 +435,7 @@ void JobScheduler::AssignJobs(Effects& fx) {
     // The next request (round-robin after the last one served) with a queued job.
     Request* request = nullptr;
     Job* job = nullptr;
+    auto best = workers_.end();  // where `job` goes
     for (int pass = 0; pass < 2 && job == nullptr; ++pass) {
       auto it = pass == 0 ? requests_.upper_bound(round_robin_after_) : requests_.begin();
       const auto end = pass == 0 ? requests_.end() : requests_.upper_bound(round_robin_after_);
@@ -443,7 +444,9 @@ void JobScheduler::AssignJobs(Effects& fx) {
         if (r.state != RequestState::kActive) continue;
         for (auto& [index, candidate] : r.jobs) {  // a retry first, if it may go anywhere free
           if (r.queued_jobs == 0) break;
-          if (candidate.state == JobState::kQueued && PickWorker(candidate) != workers_.end()) {
+          if (candidate.state != JobState::kQueued) continue;
+          best = PickWorker(candidate);
+          if (best != workers_.end()) {
             job = &candidate;
             break;
           }
@@ -463,7 +466,7 @@ void JobScheduler::AssignJobs(Effects& fx) {
       }
     }
     if (job == nullptr) break;
-    const auto best = PickWorker(*job);
+    if (best == workers_.end()) best = PickWorker(*job);
     if (best == workers_.end()) break;  // a new job goes anywhere free: the slots are gone
     StartAttempt(*request, *job, best->first, best->second, fx);
   }
@@ -471,23 +474,16 @@ void JobScheduler::AssignJobs(Effects& fx) {
 }
 
 std::map<WorkerSession, JobScheduler::Worker>::iterator JobScheduler::PickWorker(const Job& job) {
+  // Whether a worker other than `job.avoid` can take jobs at all, free slot or not.
+  const bool elsewhere = std::any_of(workers_.begin(), workers_.end(), [&](const auto& w) {
+    return w.first != job.avoid && !w.second.draining &&
+           w.second.slots > static_cast<int>(w.second.abandoned.size());
+  });
   auto best = workers_.end();
-  bool elsewhere = false;  // a worker other than `job.avoid` that can take jobs at all
   for (auto it = workers_.begin(); it != workers_.end(); ++it) {
-    const Worker& worker = it->second;
-    if (it->first != job.avoid && !worker.draining &&
-        worker.slots > static_cast<int>(worker.abandoned.size())) {
-      elsewhere = true;
-    }
-    if (worker.free_slots() <= 0) continue;
-    const bool avoided = job.avoid == it->first;
-    const bool best_avoided = best != workers_.end() && job.avoid == best->first;
-    if (best == workers_.end() || (best_avoided && !avoided) ||
-        (best_avoided == avoided && worker.free_slots() > best->second.free_slots())) {
-      best = it;
-    }
+    if (it->second.free_slots() <= 0 || (elsewhere && it->first == job.avoid)) continue;
+    if (best == workers_.end() || it->second.free_slots() > best->second.free_slots()) best = it;
   }
-  if (best != workers_.end() && job.avoid == best->first && elsewhere) return workers_.end();
   return best;
 }
 
