@@ -49,9 +49,7 @@ endif()
 # Lowest layer first (docs/architecture.md); scripts/check_layers.py keeps includes in this order.
 add_subdirectory(proto)
 add_subdirectory(common)
-add_subdirectory(client)      # client/lib, client/rl
-add_subdirectory(bench)       # measurement tools on the engine and the client library
-add_subdirectory(client/cli)  # the `rtdiff` command line, on top of all of it
+add_subdirectory(client)      # client/lib, client/rl, client/bench, client/cli (the `rtdiff` command)
 add_subdirectory(server)
 add_subdirectory(worker)
 

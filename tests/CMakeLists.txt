@@ -9,11 +9,11 @@ add_subdirectory(e2e)
 add_test(NAME CheckLayers COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_layers_test.sh)
 set_tests_properties(CheckLayers PROPERTIES LABELS fast)
 
-# A short fault soak (bench/fault_soak.sh): 6 rounds, one fault each, seed 11 (every kind of
+# A short fault soak (tests/scripts/fault_soak.sh): 6 rounds, one fault each, seed 11 (every kind of
 # fault but none: worker SIGTERM, coordinator SIGTERM, worker SIGKILL, worker SIGSTOP, coordinator
 # SIGKILL twice), each round's file bit-identical to local synthesis. The bench runs 100.
 add_test(NAME FaultSoakShort
-  COMMAND bash ${PROJECT_SOURCE_DIR}/bench/fault_soak.sh ${CMAKE_BINARY_DIR} 6
+  COMMAND bash ${PROJECT_SOURCE_DIR}/tests/scripts/fault_soak.sh ${CMAKE_BINARY_DIR} 6
           ${CMAKE_CURRENT_BINARY_DIR}/fault_soak)
 set_tests_properties(FaultSoakShort PROPERTIES LABELS slow ENVIRONMENT RTDIFF_SOAK_SEED=11
   TIMEOUT 600)

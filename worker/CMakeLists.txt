@@ -5,14 +5,14 @@
 # common/runtime/metrics_http_server.h.
 rtdiff_cc_library(NAME rtdiff_worker_lib
   SRCS worker_metrics.cc job_runner.cc job_messages.cc checkpoint_cache.cc
-       coordinator_session.cc health_server.cc
+       coordinator_session.cc health_server.cc worker.cc
   PUBLIC_DEPS rtdiff::synthesis rtdiff::proto rtdiff::wire rtdiff::transport gRPC::grpc++ absl::status absl::statusor
               absl::synchronization absl::flat_hash_map absl::flat_hash_set absl::time
-  DEPS rtdiff::checkpoint rtdiff::runtime prometheus-cpp::core gRPC::grpc++_reflection
+  DEPS rtdiff::base rtdiff::checkpoint rtdiff::metrics_http rtdiff::ood rtdiff::runtime rtdiff::synthesis_options prometheus-cpp::core gRPC::grpc++_reflection
        spdlog::spdlog absl::strings absl::str_format)
 
 rtdiff_cc_binary(NAME rtdiff-worker OUTPUT_NAME rtdiff-worker
   SRCS worker_main.cc
-  DEPS rtdiff::worker_lib rtdiff::runtime rtdiff::base spdlog::spdlog CLI11::CLI11 absl::strings
+  DEPS rtdiff::worker_lib rtdiff::wire rtdiff::base spdlog::spdlog CLI11::CLI11 absl::strings
        absl::str_format)
 target_compile_definitions(rtdiff-worker PRIVATE RTDIFF_VERSION="${PROJECT_VERSION}")

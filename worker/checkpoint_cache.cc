@@ -18,7 +18,6 @@
 #include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
-#include "absl/strings/str_format.h"
 #include "absl/strings/str_replace.h"
 #include "absl/strings/str_split.h"
 #include "common/base/sha256.h"
@@ -61,12 +60,6 @@ std::string UniqueName(const char* prefix, const std::string& digest) {
 
 bool ProcessAlive(int64_t pid) {
   return pid > 0 && (::kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM);
-}
-
-std::string OptionsKey(const SynthesisOptions& o) {
-  return absl::StrFormat("%d|%d|%a|%d|%d|%d|%d", o.sampling_steps, o.ood_truncation, o.dis_m,
-                         o.noise_control, o.noises_per_state, o.states_per_job,
-                         static_cast<int>(o.rewards));
 }
 
 absl::Status WithPrefix(const absl::Status& status, const std::string& prefix) {
@@ -225,7 +218,7 @@ absl::StatusOr<std::shared_ptr<const Synthesizer>> CheckpointCache::GetSynthesiz
   absl::StatusOr<std::shared_ptr<Loaded>> loaded = GetLoaded(model, digest);
   if (!loaded.ok()) return loaded.status();
   Loaded& l = **loaded;
-  const std::string key = OptionsKey(options);
+  const std::string key = SynthesisOptionsKey(options);
   absl::MutexLock lock(&l.mu);
   if (auto it = l.synthesizers.find(key); it != l.synthesizers.end()) return it->second;
   if (options.ood_truncation && l.detector == nullptr) {

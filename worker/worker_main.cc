@@ -32,12 +32,7 @@
 #include "common/base/heap_tuning.h"
 #include "common/base/host_port.h"
 #include "common/rpc/transport_flags.h"
-#include "common/runtime/compute_threads.h"
-#include "worker/checkpoint_cache.h"
-#include "worker/coordinator_session.h"
-#include "worker/health_server.h"
-#include "worker/job_runner.h"
-#include "worker/worker_metrics.h"
+#include "worker/worker.h"
 
 #ifndef RTDIFF_VERSION
 #define RTDIFF_VERSION "unknown"
@@ -78,48 +73,44 @@ int Fail(const std::string& message) {
   return kExitFailure;
 }
 
+// "HOST" of "HOST:PORT".
+std::string Host(const std::string& host_port) { return host_port.substr(0, host_port.rfind(':')); }
+
 int Usage(const std::string& message) {
   std::fprintf(stderr, "rtdiff-worker: %s\n", message.c_str());
   return kExitUsage;
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
-  // Every job allocates and frees the same few large buffers (noise, sampler state, transitions:
-  // tens of MB); keep them in the heap (heap_tuning.h).
-  rtdiff::KeepLargeBuffersInHeap();
+// Parses and checks the flags into `options`; returns -1 to go on, else the exit code.
+int ParseFlags(int argc, char** argv, rtdiff::WorkerOptions* options, int64_t* drain_seconds) {
   CLI::App app{"rtdiff-worker: runs RTDiff synthesis jobs for an rtdiff coordinator"};
-  std::string coordinator, cache_dir = DefaultCacheDir(), metrics_listen, health_listen;
-  std::string worker_id;
-  int threads = 0, slots = 1;
-  int64_t drain_seconds = 30;
-  app.add_option("--coordinator", coordinator, "Coordinator address HOST:PORT")->required();
-  app.add_option("--threads", threads,
+  options->cache_dir = DefaultCacheDir();
+  app.add_option("--coordinator", options->coordinator, "Coordinator address HOST:PORT")
+      ->required();
+  app.add_option("--threads", options->threads,
                  "Compute threads per job (0 = the number of cores); results depend on it")
       ->check(CLI::Range(0, 1024))
       ->capture_default_str();
-  app.add_option("--slots", slots, "Jobs run at once")
+  app.add_option("--slots", options->slots, "Jobs run at once")
       ->check(CLI::Range(1, 256))
       ->capture_default_str();
-  app.add_option("--drain-seconds", drain_seconds,
+  app.add_option("--drain-seconds", *drain_seconds,
                  "On SIGTERM: how long running jobs may take to finish before they are handed "
                  "back to the coordinator")
       ->check(CLI::Range(int64_t{0}, int64_t{3600}))
       ->capture_default_str();
   app.add_option(
-         "--cache-dir", cache_dir,
+         "--cache-dir", options->cache_dir,
          "Checkpoint cache directory (default ~/.cache/rtdiff, else /tmp/rtdiff-worker-cache)")
       ->capture_default_str();
-  app.add_option("--metrics-listen", metrics_listen,
+  app.add_option("--metrics-listen", options->metrics_listen,
                  "Serve Prometheus metrics at GET /metrics on HOST:PORT");
-  app.add_option("--health-listen", health_listen,
+  app.add_option("--health-listen", options->health_listen,
                  "Serve grpc.health.v1 on HOST:PORT (SERVING while registered)");
-  app.add_option("--worker-id", worker_id,
+  app.add_option("--worker-id", options->worker_id,
                  "Worker id (default host:pid:random); with TLS the certificate's SPIFFE ID is the "
                  "id the coordinator uses");
-  rtdiff::TransportOptions transport;
-  rtdiff::AddTransportFlags(app, transport, "the coordinator's");
+  rtdiff::AddTransportFlags(app, options->transport, "the coordinator's");
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -129,31 +120,35 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     return Usage(e.what());
   }
-  if (absl::Status s = rtdiff::ValidateHostPort(coordinator, "--coordinator", 1); !s.ok()) {
+  if (absl::Status s = rtdiff::ValidateHostPort(options->coordinator, "--coordinator", 1);
+      !s.ok()) {
     return Usage(std::string(s.message()));
   }
   for (const auto& [flag, value] :
-       {std::pair<const char*, const std::string&>{"--metrics-listen", metrics_listen},
-        std::pair<const char*, const std::string&>{"--health-listen", health_listen}}) {
+       {std::pair<const char*, const std::string&>{"--metrics-listen", options->metrics_listen},
+        std::pair<const char*, const std::string&>{"--health-listen", options->health_listen}}) {
     if (value.empty()) continue;
     if (absl::Status s = rtdiff::ValidateHostPort(value, flag); !s.ok()) {
       return Usage(std::string(s.message()));
     }
   }
-  if (absl::Status s = rtdiff::ValidateTransport(transport, coordinator, "--coordinator");
+  if (absl::Status s =
+          rtdiff::ValidateTransport(options->transport, options->coordinator, "--coordinator");
       !s.ok()) {
     return Usage(std::string(s.message()));
   }
-  if (cache_dir.empty()) return Usage("--cache-dir: must not be empty");
-  if (worker_id.empty()) worker_id = DefaultWorkerId();
+  if (options->cache_dir.empty()) return Usage("--cache-dir: must not be empty");
+  if (options->worker_id.empty()) options->worker_id = DefaultWorkerId();
+  // The default under HOME may be unusable (a read-only home in a container).
+  if (app.count("--cache-dir") == 0) options->fallback_cache_dir = kFallbackCacheDir;
+  return -1;
+}
 
-  spdlog::set_default_logger(spdlog::stderr_color_mt("rtdiff-worker"));
-  spdlog::cfg::load_env_levels();
-
-  // Stop signals may land on any thread (OpenBLAS starts its own before main): the handler only
-  // writes to a pipe, and a watcher thread acts on it.
+// Stop signals may land on any thread (OpenBLAS starts its own before main): the handler only
+// writes to a pipe, and WatchStopSignals acts on it.
+bool InstallStopSignals() {
   if (::pipe(g_signal_pipe) != 0 || ::fcntl(g_signal_pipe[1], F_SETFL, O_NONBLOCK) != 0) {
-    return Fail("cannot create the signal pipe");
+    return false;
   }
   struct sigaction action = {};
   action.sa_handler = OnStopSignal;
@@ -161,103 +156,68 @@ int main(int argc, char** argv) {
   action.sa_flags = SA_RESTART;
   ::sigaction(SIGINT, &action, nullptr);
   ::sigaction(SIGTERM, &action, nullptr);
+  return true;
+}
 
-  if (absl::Status configured = rtdiff::ConfigureComputeThreads(threads); !configured.ok()) {
-    return Fail(absl::StrCat("--threads: ", configured.message()));
-  }
-  threads = rtdiff::ConfiguredComputeThreads();
-  spdlog::info("worker {}: {} slots, {} compute threads each; {}", worker_id, slots, threads,
-               rtdiff::BlasDescription());
-
-  absl::StatusOr<std::unique_ptr<rtdiff::WorkerMetrics>> metrics =
-      rtdiff::WorkerMetrics::Create(metrics_listen);
-  if (!metrics.ok()) return Fail(absl::StrCat("--metrics-listen: ", metrics.status().message()));
-  if (!metrics_listen.empty()) {
-    std::printf("metrics on %s:%d\n", metrics_listen.substr(0, metrics_listen.rfind(':')).c_str(),
-                (*metrics)->listening_port());
-  }
-  std::unique_ptr<rtdiff::HealthServer> health;
-  if (!health_listen.empty()) {
-    absl::StatusOr<std::unique_ptr<rtdiff::HealthServer>> started =
-        rtdiff::HealthServer::Start(health_listen);
-    if (!started.ok()) return Fail(absl::StrCat("--health-listen: ", started.status().message()));
-    health = std::move(started).value();
-    std::printf("health on %s:%d\n", health_listen.substr(0, health_listen.rfind(':')).c_str(),
-                health->port());
-  }
-  std::fflush(stdout);
-
-  std::shared_ptr<grpc::Channel> channel = rtdiff::MakeCoordinatorChannel(coordinator, transport);
-  rtdiff::CheckpointCache::Options cache_options;
-  cache_options.cache_dir = cache_dir;
-  cache_options.metrics = metrics->get();
-  cache_options.worker_id = worker_id;
-  absl::StatusOr<std::unique_ptr<rtdiff::CheckpointCache>> cache =
-      rtdiff::CheckpointCache::Create(cache_options, channel);
-  if (!cache.ok() && app.count("--cache-dir") == 0 && cache_dir != kFallbackCacheDir) {
-    // The default under HOME is unusable (e.g. a read-only home in a container).
-    spdlog::warn("{}; using {}", std::string(cache.status().message()), kFallbackCacheDir);
-    cache_options.cache_dir = kFallbackCacheDir;
-    cache = rtdiff::CheckpointCache::Create(cache_options, channel);
-  }
-  if (!cache.ok()) return Fail(absl::StrCat("--cache-dir: ", cache.status().message()));
-
-  rtdiff::JobRunner::Options runner_options;
-  runner_options.slots = slots;
-  runner_options.metrics = metrics->get();
-  rtdiff::CheckpointCache* checkpoints = cache->get();
-  absl::StatusOr<std::unique_ptr<rtdiff::JobRunner>> runner =
-      rtdiff::JobRunner::Create(runner_options, [checkpoints](const rtdiff::JobSpec& spec) {
-        return checkpoints->GetSynthesizer(spec.model, spec.checkpoint_digest, spec.options);
-      });
-  if (!runner.ok()) return Fail(std::string(runner.status().message()));
-
-  rtdiff::CoordinatorSession::Options session_options;
-  session_options.coordinator = coordinator;
-  session_options.worker_id = worker_id;
-  session_options.threads = threads;
-  session_options.version = RTDIFF_VERSION;
-  rtdiff::HealthServer* health_server = health.get();
-  session_options.on_registration_change = [&](bool registered) {
-    if (health_server != nullptr) health_server->SetServing(registered);
-    if (registered) {
-      std::printf("rtdiff-worker %s registered with %s\n", worker_id.c_str(), coordinator.c_str());
-      std::fflush(stdout);
-    }
-  };
-  absl::StatusOr<std::unique_ptr<rtdiff::CoordinatorSession>> session =
-      rtdiff::CoordinatorSession::Create(session_options, channel, std::move(runner).value());
-  if (!session.ok()) return Fail(std::string(session.status().message()));
-
-  rtdiff::CoordinatorSession* running = session->get();
+// Until the pipe's 0 byte: SIGTERM drains the worker, SIGINT stops it, a second signal exits.
+void WatchStopSignals(rtdiff::Worker* running, int64_t drain_seconds) {
+  int signals = 0;
+  char byte = 0;
   std::thread drainer;
-  std::thread watcher([running, checkpoints, drain_seconds, &drainer] {
-    int signals = 0;
-    char byte = 0;
-    while (::read(g_signal_pipe[0], &byte, 1) == 1 && byte != 0) {
-      if (++signals > 1) {
-        spdlog::warn("second stop signal: exiting now");
-        std::_Exit(kExitFailure);
-      }
-      if (byte == SIGTERM) {
-        spdlog::info("SIGTERM: draining (up to {} s)", drain_seconds);
-        drainer = std::thread([running, checkpoints, drain_seconds] {
-          running->Drain(absl::Seconds(drain_seconds));
-          checkpoints->CancelFetches();
-        });
-      } else {
-        spdlog::info("SIGINT: stopping");
-        running->Stop();
-        checkpoints->CancelFetches();
-      }
+  while (::read(g_signal_pipe[0], &byte, 1) == 1 && byte != 0) {
+    if (++signals > 1) {
+      spdlog::warn("second stop signal: exiting now");
+      std::_Exit(kExitFailure);
     }
-  });
+    if (byte == SIGTERM) {
+      spdlog::info("SIGTERM: draining (up to {} s)", drain_seconds);
+      drainer =
+          std::thread([running, drain_seconds] { running->Drain(absl::Seconds(drain_seconds)); });
+    } else {
+      spdlog::info("SIGINT: stopping");
+      running->Stop();
+    }
+  }
+  if (drainer.joinable()) drainer.join();
+}
 
-  running->Run();
+}  // namespace
+
+int main(int argc, char** argv) {
+  // Every job allocates and frees the same few large buffers (noise, sampler state, transitions:
+  // tens of MB); keep them in the heap (heap_tuning.h).
+  rtdiff::KeepLargeBuffersInHeap();
+  rtdiff::WorkerOptions options;
+  int64_t drain_seconds = 30;
+  if (const int code = ParseFlags(argc, argv, &options, &drain_seconds); code >= 0) return code;
+  spdlog::set_default_logger(spdlog::stderr_color_mt("rtdiff-worker"));
+  spdlog::cfg::load_env_levels();
+  if (!InstallStopSignals()) return Fail("cannot create the signal pipe");
+
+  options.version = RTDIFF_VERSION;
+  options.on_registration_change = [&options](bool registered) {
+    if (!registered) return;
+    std::printf("rtdiff-worker %s registered with %s\n", options.worker_id.c_str(),
+                options.coordinator.c_str());
+    std::fflush(stdout);
+  };
+  options.on_listening = [&options](int metrics_port, int health_port) {
+    if (metrics_port > 0) {
+      std::printf("metrics on %s:%d\n", Host(options.metrics_listen).c_str(), metrics_port);
+    }
+    if (health_port > 0) {
+      std::printf("health on %s:%d\n", Host(options.health_listen).c_str(), health_port);
+    }
+    std::fflush(stdout);
+  };
+  absl::StatusOr<std::unique_ptr<rtdiff::Worker>> worker = rtdiff::Worker::Start(options);
+  if (!worker.ok()) return Fail(std::string(worker.status().message()));
+  rtdiff::Worker* running = worker->get();
+
+  std::thread watcher(WatchStopSignals, running, drain_seconds);
+  running->Wait();
   const char done = 0;
   [[maybe_unused]] const ssize_t n = ::write(g_signal_pipe[1], &done, 1);
   watcher.join();
-  if (drainer.joinable()) drainer.join();
-  session->reset();  // cancels and joins the jobs
   return 0;
 }

@@ -2,9 +2,9 @@
 rtdiff_cc_library(NAME rtdiff_cli
   SRCS cli_support.cc dataset_commands.cc env_commands.cc train_command.cc model_commands.cc
        bench_commands.cc synthesize_command.cc illustrate_command.cc analyze_command.cc
-       python_plot.cc agent_commands.cc minari_output.cc
+       python_plot.cc agent_commands.cc minari_output.cc synthesis_flags.cc
   PUBLIC_DEPS CLI11::CLI11 absl::status
-  DEPS rtdiff::hdf5 rtdiff::npz rtdiff::dataset_files rtdiff::env rtdiff::diffusion rtdiff::checkpoint rtdiff::runtime rtdiff::bench
+  DEPS rtdiff::base rtdiff::env_spec rtdiff::model rtdiff::synthesis_options rtdiff::wire rtdiff::hdf5 rtdiff::npz rtdiff::dataset_files rtdiff::env rtdiff::diffusion rtdiff::checkpoint rtdiff::runtime rtdiff::bench
        rtdiff::service_bench rtdiff::agent_bench rtdiff::dataset_read_bench rtdiff::agent_training rtdiff::synthesis rtdiff::ood
        rtdiff::analysis rtdiff::client
        nlohmann_json::nlohmann_json absl::strings absl::str_format)

@@ -46,7 +46,7 @@ struct AnalyzeFlags {
   int64_t plot_trajectories = 30;
   uint64_t seed = 0;
   int64_t max_real_transitions = 200000;
-  double dis_m = 1.5;
+  double dis_m = AnalysisOptions().dis_m;
 };
 
 absl::Status RequireExists(const std::string& flag, const std::string& path) {
@@ -408,7 +408,7 @@ void RegisterAnalyzeCommand(CLI::App& app, int* exit_code) {
                   "Dataset transitions compared (a uniform subsample)")
       ->default_val(200000);
   cmd->add_option("--dis-m", f->dis_m, "Report the share of states with d > this")
-      ->default_val(1.5);
+      ->default_val(f->dis_m);
   cmd->callback([f, exit_code] { *exit_code = ReportAndExitCode(RunAnalyze(*f)); });
 }
 

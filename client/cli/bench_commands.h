@@ -1,4 +1,5 @@
-// `rtdiff bench sampler`: the sampler benchmark of bench/sampler_benchmark.h from the command line.
+// `rtdiff bench sampler`: the sampler benchmark of client/bench/sampler_benchmark.h from the
+// command line.
 //
 //   rtdiff bench sampler [--width W] [--depth D] [--batch B] [--horizon H] [--steps K]
 //                        [--repeats R] [--threads T] [--torch-threads N] [--formulations]

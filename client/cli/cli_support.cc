@@ -10,6 +10,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "client/cli/synthesis_flags.h"
 
 namespace rtdiff::cli {
 namespace {
@@ -39,14 +40,17 @@ bool IsUsageError(const absl::Status& status) {
 }
 
 std::string WithFlagNames(absl::string_view message) {
-  // The engine names its options; at this edge the user needs the flag that sets each.
-  static constexpr std::pair<const char*, const char*> kFlags[] = {
-      {"option `ood_truncation`", "--no-ood turns it off"},
-      {"option `overwrite`", "--overwrite sets it"},
-  };
+  // The engine names its options ("option `ood_truncation`"); at this edge the user needs the
+  // flag that sets each: the synthesis options' from their table, `overwrite`'s here.
   std::string out(message);
-  for (const auto& [option, flag] : kFlags) {
-    if (absl::StrContains(message, option)) absl::StrAppend(&out, " (", flag, ")");
+  for (absl::string_view rest = message; !rest.empty();) {
+    const size_t at = rest.find("option `");
+    if (at == absl::string_view::npos) break;
+    rest.remove_prefix(at + 8);
+    const absl::string_view name = rest.substr(0, rest.find('`'));
+    const std::string note =
+        name == "overwrite" ? "--overwrite sets it" : SynthesisOptionFlagNote(name);
+    if (!note.empty() && !absl::StrContains(out, note)) absl::StrAppend(&out, " (", note, ")");
   }
   return out;
 }

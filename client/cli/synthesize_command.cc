@@ -9,6 +9,7 @@
 #include "absl/strings/str_cat.h"
 #include "client/cli/cli_support.h"
 #include "client/cli/minari_output.h"
+#include "client/cli/synthesis_flags.h"
 #include "client/lib/synthesis_client.h"
 #include "common/base/status_macros.h"
 #include "common/checkpoint/checkpoint.h"
@@ -64,13 +65,7 @@ struct SynthesizeFlags {
   std::string model;
   int64_t num_transitions = 0;
   uint64_t seed = 0;
-  int64_t steps = 0;
-  bool no_ood = false;
-  double dis_m = 1.5;
-  bool no_noise_control = false;
-  int64_t noises_per_state = 8;
-  int64_t states_per_job = 32;
-  std::string rewards = "model";
+  SynthesisOptions options;  // the flags of the options table (synthesis_flags.h)
   int threads = 0;
   std::string server;
   TransportOptions transport;  // --tls-* / --insecure for --server
@@ -82,7 +77,7 @@ struct SynthesizeFlags {
 };
 
 // Remote mode: the same request through a coordinator; the file is the same as local mode's.
-absl::Status RunRemote(const SynthesizeFlags& f, const SynthesisOptions& options) {
+absl::Status RunRemote(const SynthesizeFlags& f) {
   if (!(f.deadline_s > 0)) {
     return UsageError("--deadline", absl::StrCat("must be > 0 seconds, got ", f.deadline_s));
   }
@@ -97,7 +92,7 @@ absl::Status RunRemote(const SynthesizeFlags& f, const SynthesisOptions& options
   request.model = f.model;
   request.num_transitions = f.num_transitions;
   request.seed = f.seed;
-  request.options = options;
+  request.options = f.options;
   const auto start = std::chrono::steady_clock::now();
   RemoteSynthesisSummary summary;
   g_cancel.store(false);
@@ -129,32 +124,15 @@ absl::Status RunSynthesize(const SynthesizeFlags& f) {
   if (f.num_transitions <= 0) {
     return UsageError("--num-transitions", absl::StrCat("must be > 0, got ", f.num_transitions));
   }
-  SynthesisOptions options;
-  options.sampling_steps = f.steps;
-  options.ood_truncation = !f.no_ood;
-  options.dis_m = f.dis_m;
-  options.noise_control = !f.no_noise_control;
-  options.noises_per_state = f.noises_per_state;
-  options.states_per_job = f.states_per_job;
-  absl::StatusOr<RewardSource> rewards = ParseRewardSource(f.rewards);
-  if (!rewards.ok()) return UsageError("--rewards", std::string(rewards.status().message()));
-  options.rewards = *rewards;
-  if (f.steps < 0) return UsageError("--steps", absl::StrCat("must be >= 1, got ", f.steps));
-  if (!(f.dis_m > 0)) return UsageError("--dis-m", absl::StrCat("must be > 0, got ", f.dis_m));
-  if (f.noises_per_state < 1) {
-    return UsageError("--noises-per-state", absl::StrCat("must be >= 1, got ", f.noises_per_state));
-  }
-  if (f.states_per_job < 1) {
-    return UsageError("--states-per-job", absl::StrCat("must be >= 1, got ", f.states_per_job));
-  }
+  RTDIFF_RETURN_IF_ERROR(CheckSynthesisOptionFlags(f.options));
   RTDIFF_RETURN_IF_ERROR(CheckOutputFlags(f.format, f.dataset_id, f.out));
-  if (!f.server.empty()) return RunRemote(f, options);
+  if (!f.server.empty()) return RunRemote(f);
   absl::Status threads = ConfigureComputeThreads(f.threads);
   if (!threads.ok()) return UsageError("--threads", std::string(threads.message()));
 
   RTDIFF_ASSIGN_OR_RETURN(Checkpoint checkpoint, LoadCheckpoint(f.model));
   RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<Synthesizer> synthesizer,
-                          MakeSynthesizer(std::move(checkpoint), options));
+                          MakeSynthesizer(std::move(checkpoint), f.options));
   ProgressBar bar("synthesize", f.num_transitions);
   g_cancel.store(false);
   auto previous = std::signal(SIGINT, HandleSynthesisInterrupt);
@@ -197,18 +175,7 @@ void RegisterSynthesizeCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("--num-transitions", f->num_transitions, "Exactly this many transitions")
       ->required();
   cmd->add_option("--seed", f->seed, "Request seed")->default_val(0);
-  cmd->add_option("--steps", f->steps, "Heun steps (default: the checkpoint's, 128)");
-  cmd->add_flag("--no-ood", f->no_ood, "Do not cut trajectories where they leave the data");
-  cmd->add_option("--dis-m", f->dis_m, "OOD cut threshold on d(s)")->default_val(1.5);
-  cmd->add_flag("--no-noise-control", f->no_noise_control, "Use i.i.d. initial noises");
-  cmd->add_option("--noises-per-state", f->noises_per_state, "Noises per initial state (n)")
-      ->default_val(8);
-  cmd->add_option("--states-per-job", f->states_per_job, "Initial states per job (K)")
-      ->default_val(32);
-  cmd->add_option("--rewards", f->rewards,
-                  "Rewards of the synthetic transitions: model (generated, the paper's way) | env "
-                  "(the environment's reward of each transition's s, as the dataset labels it)")
-      ->default_val("model");
+  AddSynthesisOptionFlags(*cmd, &f->options);
   cmd->add_option("--threads", f->threads,
                   "Compute threads (default: cores; remote mode uses the workers' setting)")
       ->default_val(0);

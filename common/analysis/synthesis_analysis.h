@@ -76,6 +76,7 @@
 #include "common/data/transition_batch.h"
 #include "common/env/env_registry.h"
 #include "common/ood/ood_detector.h"
+#include "common/synthesis/synthesis_options.h"
 
 namespace rtdiff {
 
@@ -91,9 +92,9 @@ struct AnalysisOptions {
   // A state is "in" the data when d(s) <= in_threshold. Must be > 0. Default 1.0 (docs/algorithm.md
   // §7).
   double in_threshold = 1.0;
-  // The OOD cut threshold dis_M for states_beyond_dis_m. Must be > 0. Default 1.5
+  // The OOD cut threshold dis_M for states_beyond_dis_m. Must be > 0. Default: synthesis's
   // (docs/algorithm.md §5).
-  double dis_m = 1.5;
+  double dis_m = kDisMOption.default_value;
 };
 
 // INVALID_ARGUMENT naming the field when an option is out of range.

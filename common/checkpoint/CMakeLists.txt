@@ -2,9 +2,9 @@
 # torch-free manifest part (the coordinator's), then the part that saves and loads the weights.
 rtdiff_cc_library(NAME rtdiff_checkpoint_manifest
   SRCS checkpoint_manifest.cc
-  PUBLIC_DEPS rtdiff::model
-  DEPS nlohmann_json::nlohmann_json)
+  PUBLIC_DEPS rtdiff::data rtdiff::model
+  DEPS rtdiff::base nlohmann_json::nlohmann_json)
 
 rtdiff_cc_library(NAME rtdiff_checkpoint
   SRCS checkpoint.cc
-  PUBLIC_DEPS rtdiff::checkpoint_manifest rtdiff::diffusion)
+  PUBLIC_DEPS rtdiff::base rtdiff::model rtdiff::checkpoint_manifest rtdiff::diffusion)

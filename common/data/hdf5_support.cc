@@ -1,6 +1,7 @@
 #include "common/data/hdf5_support.h"
 
 #include <fcntl.h>
+#include <hdf5.h>
 #include <unistd.h>
 
 #include <algorithm>

@@ -4,10 +4,10 @@
 # policy evaluation.
 rtdiff_cc_library(NAME rtdiff_env_spec
   SRCS maze_layout.cc env_registry.cc env_reward.cc danger_strip_env.cc
-  PUBLIC_DEPS rtdiff::data absl::str_format)
+  PUBLIC_DEPS rtdiff::base rtdiff::data absl::str_format)
 
 rtdiff_cc_library(NAME rtdiff_env
   SRCS mjcf_compile.cc environment.cc maze2d_env.cc locomotion_models.cc locomotion_env.cc
        waypoint_controller.cc maze2d_dataset_generator.cc policy_evaluation.cc
-  PUBLIC_DEPS rtdiff::env_spec
+  PUBLIC_DEPS rtdiff::base rtdiff::data rtdiff::env_spec
   DEPS mujoco::mujoco)

@@ -3,4 +3,4 @@
 rtdiff_cc_library(NAME rtdiff_ood
   SRCS kmeans.cc state_features.cc contrastive_encoder.cc ood_detector.cc length_control.cc
   PUBLIC_DEPS rtdiff::data Eigen3::Eigen
-  DEPS ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json)
+  DEPS rtdiff::base ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json)

@@ -1,5 +1,8 @@
 #include "common/rpc/wire_format.h"
 
+#include <google/protobuf/descriptor.h>
+#include <google/protobuf/message.h>
+
 #include <algorithm>
 #include <cstring>
 
@@ -124,27 +127,68 @@ absl::Status AppendWireBatch(const v1::TransitionBatch& w, int64_t stream_offset
   return absl::OkStatus();
 }
 
+namespace {
+
+// The field of rtdiff.v1.SynthesisOptions that carries an option: the one of the row's name
+// (WireFormatTest checks that every row has one, of the row's type).
+const google::protobuf::FieldDescriptor* WireField(const char* name) {
+  return v1::SynthesisOptions::descriptor()->FindFieldByName(name);
+}
+
+v1::RewardSource ToWire(RewardSource source) {
+  return source == RewardSource::kEnv ? v1::REWARD_SOURCE_ENV : v1::REWARD_SOURCE_MODEL;
+}
+
+// Reads the fields that are set; the others keep their defaults.
+struct FromWire {
+  const v1::SynthesisOptions& w;
+  const google::protobuf::Reflection& r = *w.GetReflection();
+
+  void operator()(const NumberOption<int64_t>& row, int64_t& v) {
+    if (const auto* f = WireField(row.name); r.HasField(w, f)) v = r.GetInt64(w, f);
+  }
+  void operator()(const NumberOption<double>& row, double& v) {
+    if (const auto* f = WireField(row.name); r.HasField(w, f)) v = r.GetDouble(w, f);
+  }
+  void operator()(const SwitchOption& row, bool& v) {
+    if (const auto* f = WireField(row.name); r.HasField(w, f)) v = r.GetBool(w, f);
+  }
+  void operator()(const RewardSourceOption& row, RewardSource& v) {
+    if (const auto* f = WireField(row.name); r.HasField(w, f)) {
+      // UNSPECIFIED and values from a newer client mean the default, as an unset field does.
+      v = r.GetEnumValue(w, f) == v1::REWARD_SOURCE_ENV ? RewardSource::kEnv : row.default_value;
+    }
+  }
+};
+
+// Sets every field, so the receiver sees the values and not its own defaults.
+struct ToWireFields {
+  v1::SynthesisOptions* w;
+  const google::protobuf::Reflection& r = *w->GetReflection();
+
+  void operator()(const NumberOption<int64_t>& row, int64_t v) {
+    r.SetInt64(w, WireField(row.name), v);
+  }
+  void operator()(const NumberOption<double>& row, double v) {
+    r.SetDouble(w, WireField(row.name), v);
+  }
+  void operator()(const SwitchOption& row, bool v) { r.SetBool(w, WireField(row.name), v); }
+  void operator()(const RewardSourceOption& row, RewardSource v) {
+    r.SetEnumValue(w, WireField(row.name), ToWire(v));
+  }
+};
+
+}  // namespace
+
 SynthesisOptions FromWireOptions(const v1::SynthesisOptions& w) {
   SynthesisOptions o;
-  if (w.has_sampling_steps()) o.sampling_steps = w.sampling_steps();
-  if (w.has_ood_truncation()) o.ood_truncation = w.ood_truncation();
-  if (w.has_dis_m()) o.dis_m = w.dis_m();
-  if (w.has_noise_control()) o.noise_control = w.noise_control();
-  if (w.has_noises_per_state()) o.noises_per_state = w.noises_per_state();
-  if (w.has_states_per_job()) o.states_per_job = w.states_per_job();
-  if (w.has_rewards() && w.rewards() == v1::REWARD_SOURCE_ENV) o.rewards = RewardSource::kEnv;
+  VisitSynthesisOptions(o, FromWire{w});
   return o;
 }
 
 v1::SynthesisOptions ToWireOptions(const SynthesisOptions& o) {
   v1::SynthesisOptions w;
-  w.set_sampling_steps(o.sampling_steps);
-  w.set_ood_truncation(o.ood_truncation);
-  w.set_dis_m(o.dis_m);
-  w.set_noise_control(o.noise_control);
-  w.set_noises_per_state(o.noises_per_state);
-  w.set_states_per_job(o.states_per_job);
-  w.set_rewards(o.rewards == RewardSource::kEnv ? v1::REWARD_SOURCE_ENV : v1::REWARD_SOURCE_MODEL);
+  VisitSynthesisOptions(o, ToWireFields{&w});
   return w;
 }
 

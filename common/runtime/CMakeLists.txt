@@ -7,5 +7,5 @@ rtdiff_cc_library(NAME rtdiff_metrics_http
   DEPS absl::strings)
 rtdiff_cc_library(NAME rtdiff_runtime
   SRCS compute_threads.cc child_process.cc
-  PUBLIC_DEPS rtdiff::metrics_http rtdiff::base absl::status absl::statusor
+  PUBLIC_DEPS absl::status absl::statusor
   DEPS absl::strings ${TORCH_LIBRARIES} ${CMAKE_DL_LIBS})

@@ -10,8 +10,8 @@ target_compile_definitions(service_e2e_test PRIVATE
 
 # mTLS, worker identities, the health-only port and certificate rotation (docs/security.md).
 rtdiff_cc_test(NAME transport_security_test SRCS transport_security_test.cc
-  DEPS rtdiff::client rtdiff::proto rtdiff::runtime rtdiff::server_testing rtdiff::test_support
-       gRPC::grpc++
+  DEPS rtdiff::client rtdiff::proto rtdiff::runtime rtdiff::checkpoint_fixture rtdiff::scratch_dir
+       rtdiff::test_support gRPC::grpc++
   LABELS slow e2e TIMEOUT 300)
 add_dependencies(transport_security_test rtdiff rtdiff-coordinator rtdiff-worker)
 target_compile_definitions(transport_security_test PRIVATE

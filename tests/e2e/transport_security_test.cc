@@ -22,8 +22,9 @@
 #include "common/runtime/child_process.h"
 #include "rtdiff/v1/synthesis.grpc.pb.h"
 #include "rtdiff/v1/worker.grpc.pb.h"
-#include "tests/server/test_checkpoint.h"
+#include "tests/support/checkpoint_fixture.h"
 #include "tests/support/probes.h"
+#include "tests/support/scratch_dir.h"
 
 namespace rtdiff {
 namespace {
@@ -75,7 +76,7 @@ constexpr char kFloodToken[] = "flood-00112233445566778899";
 class TransportSecurityTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    root_ = new std::string(server::testing::MakeTempDir("transport_security"));
+    root_ = new testing::ScratchDir("transport_security");
     // Two CAs: "ca" (the cluster's) and "other" (a stranger's), each with its own leaves.
     for (const char* dir : {"ca", "other"}) {
       const ProcessRun made = RunToEnd(
@@ -84,11 +85,11 @@ class TransportSecurityTest : public ::testing::Test {
           Path(absl::StrCat(dir, ".log")));
       ASSERT_EQ(made.code, 0) << made.output;
     }
-    server::testing::TestCheckpointOptions ckpt;
-    ckpt.with_ood_file = false;
-    server::testing::WriteTestCheckpoint(Path("repo/tiny/1"), ckpt);
+    testing::TinyCheckpointOptions ckpt;
+    ckpt.seed = 1;
+    ASSERT_TRUE(testing::MakeTinyCheckpoint(Path("repo/tiny/1"), ckpt).ok());
     ckpt.seed = 2;
-    server::testing::WriteTestCheckpoint(Path("repo/other/1"), ckpt);
+    ASSERT_TRUE(testing::MakeTinyCheckpoint(Path("repo/other/1"), ckpt).ok());
     // Two clients: trainer may read tiny, one call at a time; analyst may read other.
     std::ofstream(Path("tokens")) << "# clients\n"
                                   << "trainer " << kTrainerToken << " models=tiny quota=1\n"
@@ -101,11 +102,8 @@ class TransportSecurityTest : public ::testing::Test {
       fs::permissions(Path(secret), fs::perms::owner_read | fs::perms::owner_write);
     }
   }
-  static void TearDownTestSuite() {
-    fs::remove_all(*root_);
-    delete root_;
-  }
-  static std::string Path(const std::string& name) { return (fs::path(*root_) / name).string(); }
+  static void TearDownTestSuite() { delete root_; }
+  static std::string Path(const std::string& name) { return root_->Path(name); }
   // The three TLS flags for the leaf `name` of CA directory `ca_dir`.
   static std::vector<std::string> TlsFlags(const std::string& ca_dir, const std::string& name) {
     return {"--tls-cert", Path(ca_dir + "/" + name + ".pem"),
@@ -209,14 +207,14 @@ class TransportSecurityTest : public ::testing::Test {
     return r;
   }
 
-  static std::string* root_;
+  static testing::ScratchDir* root_;
   std::unique_ptr<ChildProcess> coordinator_;
   std::vector<std::unique_ptr<ChildProcess>> workers_;
   std::string coordinator_log_, target_, health_target_;
   int metrics_port_ = 0;
 };
 
-std::string* TransportSecurityTest::root_ = nullptr;
+testing::ScratchDir* TransportSecurityTest::root_ = nullptr;
 
 TEST_F(TransportSecurityTest, PlaintextBeyondLoopbackIsRefusedInOneLineUnlessInsecure) {
   ProcessRun run = RunToEnd(kCoordinator, {"--listen", "0.0.0.0:0", "--model-repo", Path("repo")},

@@ -1,20 +1,16 @@
 # Coordinator tests: repository, scheduler, registry and validation with direct calls (no gRPC);
 # coordinator_test runs the whole coordinator in-process on a loopback port.
-rtdiff_cc_library(NAME rtdiff_server_testing
-  SRCS test_checkpoint.cc
-  PUBLIC_DEPS rtdiff::synthesis GTest::gtest)
-
 rtdiff_cc_test(NAME model_repository_test SRCS model_repository_test.cc
-  DEPS rtdiff::server rtdiff::server_testing spdlog::spdlog LABELS fast)
+  DEPS rtdiff::server rtdiff::checkpoint_fixture rtdiff::scratch_dir spdlog::spdlog LABELS fast)
 rtdiff_cc_test(NAME job_scheduler_test SRCS job_scheduler_test.cc DEPS rtdiff::server LABELS fast)
 rtdiff_cc_test(NAME worker_registry_test SRCS worker_registry_test.cc DEPS rtdiff::server LABELS fast)
 rtdiff_cc_test(NAME synthesis_request_test SRCS synthesis_request_test.cc DEPS rtdiff::server LABELS fast)
 rtdiff_cc_test(NAME auth_tokens_test SRCS auth_tokens_test.cc
-  DEPS rtdiff::server rtdiff::server_testing LABELS fast)
+  DEPS rtdiff::server rtdiff::scratch_dir LABELS fast)
 rtdiff_cc_test(NAME access_policy_test SRCS access_policy_test.cc
-  DEPS rtdiff::server rtdiff::server_testing LABELS fast)
+  DEPS rtdiff::server rtdiff::scratch_dir LABELS fast)
 rtdiff_cc_test(NAME coordinator_test SRCS coordinator_test.cc
-  DEPS rtdiff::server rtdiff::server_testing rtdiff::test_support LABELS slow TIMEOUT 300)
+  DEPS rtdiff::server rtdiff::synthesis rtdiff::checkpoint_fixture rtdiff::scratch_dir rtdiff::test_support LABELS slow TIMEOUT 300)
 
 # The coordinator's dynamic section has no LibTorch, HDF5 or MuJoCo (it links the torch-free
 # manifest, options and batch layers only).

@@ -8,7 +8,7 @@
 #include <vector>
 
 #include "server/metrics.h"
-#include "tests/server/test_checkpoint.h"
+#include "tests/support/scratch_dir.h"
 
 namespace rtdiff::server {
 namespace {
@@ -22,7 +22,7 @@ constexpr char kCi[] = "ci-00112233445566778899";
 class AccessPolicyTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    path_ = testing::MakeTempDir("access_policy") + "/tokens";
+    path_ = scratch_.Path("tokens");
     Write(std::string("trainer ") + kTrainer + " models=umaze quota=2\nci " + kCi +
           " models=* quota=1\n");
     auto tokens = AuthTokens::Open(path_, absl::ZeroDuration());
@@ -39,6 +39,7 @@ class AccessPolicyTest : public ::testing::Test {
   }
   std::shared_ptr<const TokenGrant> Grant(const char* token) { return *tokens_->Find(token); }
 
+  testing::ScratchDir scratch_{"server_access_policy"};
   std::string path_;
   CoordinatorMetrics metrics_;
   std::unique_ptr<AuthTokens> tokens_;

@@ -6,7 +6,7 @@
 #include <fstream>
 #include <string>
 
-#include "tests/server/test_checkpoint.h"
+#include "tests/support/scratch_dir.h"
 
 namespace rtdiff::server {
 namespace {
@@ -69,12 +69,13 @@ TEST(AuthTokensTest, EveryBadLineNamesFileAndLineButNeverTheToken) {
 
 class AuthTokensFileTest : public ::testing::Test {
  protected:
-  void SetUp() override { path_ = testing::MakeTempDir("auth_tokens") + "/tokens"; }
+  void SetUp() override { path_ = scratch_.Path("tokens"); }
   void Write(const std::string& text) {
     const std::string temp = path_ + ".new";
     std::ofstream(temp) << text;
     fs::rename(temp, path_);  // as a Secret update does: a new file
   }
+  testing::ScratchDir scratch_{"server_auth_tokens"};
   std::string path_;
 };
 

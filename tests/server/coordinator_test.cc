@@ -24,8 +24,9 @@
 #include "rtdiff/v1/worker.grpc.pb.h"
 #include "server/worker_gateway.h"
 #include "server/worker_registry.h"
-#include "tests/server/test_checkpoint.h"
+#include "tests/support/checkpoint_fixture.h"
 #include "tests/support/probes.h"
+#include "tests/support/scratch_dir.h"
 
 namespace rtdiff::server {
 namespace {
@@ -173,9 +174,9 @@ struct Stream {
 class CoordinatorTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    repo_ = testing::MakeTempDir("coordinator");
+    repo_ = scratch_.path().string();
     model_dir_ = (fs::path(repo_) / "maze" / "1").string();
-    testing::WriteTestCheckpoint(model_dir_);
+    ASSERT_TRUE(testing::MakeTinyCheckpoint(model_dir_).ok());
   }
 
   void StartCoordinator(int64_t heartbeat_ms = 5000,
@@ -259,6 +260,7 @@ class CoordinatorTest : public ::testing::Test {
     return out;
   }
 
+  testing::ScratchDir scratch_{"server_coordinator"};  // first: outlives what uses its files
   std::string repo_, model_dir_, target_;
   std::unique_ptr<Synthesizer> synthesizer_;
   std::unique_ptr<Coordinator> coordinator_;
@@ -292,7 +294,7 @@ TEST_F(CoordinatorTest, ASilentWorkerIsDroppedAfterThreeHeartbeatIntervals) {
 }
 
 TEST_F(CoordinatorTest, ListsAndResolvesModelsOverLoopback) {
-  testing::WriteTestCheckpoint((fs::path(repo_) / "maze" / "2").string());
+  ASSERT_TRUE(testing::MakeTinyCheckpoint((fs::path(repo_) / "maze" / "2").string()).ok());
   StartCoordinator();
   grpc::ClientContext list_context;
   list_context.set_deadline(In(seconds(10)));

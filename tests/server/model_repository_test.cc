@@ -12,24 +12,30 @@
 
 #include "absl/synchronization/mutex.h"
 #include "common/base/sha256.h"
-#include "tests/server/test_checkpoint.h"
+#include "tests/support/checkpoint_fixture.h"
+#include "tests/support/scratch_dir.h"
 
 namespace rtdiff::server {
 namespace {
 
 namespace fs = std::filesystem;
-using ::rtdiff::server::testing::MakeTempDir;
-using ::rtdiff::server::testing::TestCheckpointOptions;
-using ::rtdiff::server::testing::WriteTestCheckpoint;
+using ::rtdiff::testing::MakeTinyCheckpoint;
+using ::rtdiff::testing::ScratchDir;
+using ::rtdiff::testing::TinyCheckpointOptions;
 
 class ModelRepositoryTest : public ::testing::Test {
  protected:
-  void SetUp() override { root_ = MakeTempDir("repo"); }
+  void SetUp() override {
+    scratch_ = std::make_unique<ScratchDir>("server_repo");
+    root_ = scratch_->path().string();
+  }
 
   std::string Add(const std::string& name, const std::string& version,
-                  TestCheckpointOptions options = {}) {
+                  TinyCheckpointOptions options = {}) {
     const std::string dir = (fs::path(root_) / name / version).string();
-    WriteTestCheckpoint(dir, options);
+    options.env_name = "test-env";
+    const absl::StatusOr<std::string> made = MakeTinyCheckpoint(dir, options);
+    EXPECT_TRUE(made.ok()) << made.status();
     return dir;
   }
 
@@ -39,6 +45,7 @@ class ModelRepositoryTest : public ::testing::Test {
     return repo.ok() ? std::move(repo).value() : nullptr;
   }
 
+  std::unique_ptr<ScratchDir> scratch_;
   std::string root_;
 };
 
@@ -123,7 +130,7 @@ TEST_F(ModelRepositoryTest, CorruptCheckpointIsSkippedWithTheReasonLogged) {
 }
 
 TEST_F(ModelRepositoryTest, InfoDescribesTheCheckpointAndItsDigestIsTheManifestSha256) {
-  TestCheckpointOptions options;
+  TinyCheckpointOptions options;
   options.obs_dim = 3;
   options.action_dim = 2;
   options.horizon = 5;
@@ -151,7 +158,7 @@ TEST_F(ModelRepositoryTest, InfoDescribesTheCheckpointAndItsDigestIsTheManifestS
 }
 
 TEST_F(ModelRepositoryTest, FilesListTheManifestFirstThenEveryListedFileWithItsDigest) {
-  TestCheckpointOptions options;
+  TinyCheckpointOptions options;
   options.with_ood_file = true;
   const std::string dir = Add("maze", "1", options);
   auto repo = Open();

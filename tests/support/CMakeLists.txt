@@ -12,3 +12,9 @@ rtdiff_cc_library(NAME rtdiff_ks_pvalue SRCS ks_pvalue.cc)
 
 # Valid model inputs for tests that build an untrained DiffusionModel.
 rtdiff_cc_library(NAME rtdiff_model_fixtures SRCS model_fixtures.cc PUBLIC_DEPS rtdiff::model)
+
+# A tiny real checkpoint (worker, CLI and server tests) and per-test scratch directories.
+rtdiff_cc_library(NAME rtdiff_checkpoint_fixture SRCS checkpoint_fixture.cc
+  PUBLIC_DEPS absl::statusor
+  DEPS rtdiff::base rtdiff::checkpoint)
+rtdiff_cc_library(NAME rtdiff_scratch_dir SRCS scratch_dir.cc DEPS GTest::gtest)

@@ -9,6 +9,8 @@
 #include <thread>
 
 #include "common/checkpoint/checkpoint.h"
+#include "tests/support/checkpoint_fixture.h"
+#include "tests/support/scratch_dir.h"
 #include "tests/worker/fake_coordinator.h"
 #include "worker/coordinator_session.h"
 
@@ -43,11 +45,7 @@ SynthesisOptions NoOodOptions() {
 class CheckpointCacheTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    root_ = fs::temp_directory_path() /
-            ("rtdiff_checkpoint_cache_test_" + std::to_string(::getpid()) + "_" +
-             ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(root_);
-    fs::create_directories(root_);
+    root_ = scratch_.path();
     source_dir_ = (root_ / "served").string();
     absl::StatusOr<std::string> digest = testing::MakeTinyCheckpoint(source_dir_);
     ASSERT_TRUE(digest.ok()) << digest.status();
@@ -60,10 +58,7 @@ class CheckpointCacheTest : public ::testing::Test {
     ASSERT_TRUE(metrics.ok());
     metrics_ = std::move(metrics).value();
   }
-  void TearDown() override {
-    server_.reset();
-    fs::remove_all(root_);
-  }
+  void TearDown() override { server_.reset(); }
 
   std::unique_ptr<CheckpointCache> NewCache() {
     CheckpointCache::Options options;
@@ -86,6 +81,7 @@ class CheckpointCacheTest : public ::testing::Test {
     return metrics_->TextSnapshot().find(line) != std::string::npos;
   }
 
+  testing::ScratchDir scratch_{"checkpoint_cache_test"};  // first: outlives what uses its files
   fs::path root_;
   std::string source_dir_, digest_;
   FakeCoordinator coordinator_;
@@ -191,7 +187,9 @@ TEST_F(CheckpointCacheTest, CachedCopyWithAnotherManifestIsFetchedAgain) {
   // A valid checkpoint, but not this digest's (e.g. a directory copied by hand).
   const fs::path cached = cache->PathFor(digest_);
   fs::remove_all(cached);
-  ASSERT_TRUE(testing::MakeTinyCheckpoint(cached.string(), /*sampling_steps=*/7).ok());
+  testing::TinyCheckpointOptions other;
+  other.sampling_steps = 7;
+  ASSERT_TRUE(testing::MakeTinyCheckpoint(cached.string(), other).ok());
   ASSERT_TRUE(NewCache()->EnsureOnDisk("tiny@1", digest_).ok());
   EXPECT_EQ(coordinator_.fetches(), 2);
   EXPECT_EQ(ReadBytes(cached / kManifestFile), ReadBytes(fs::path(source_dir_) / kManifestFile));

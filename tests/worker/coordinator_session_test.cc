@@ -9,6 +9,8 @@
 
 #include "common/checkpoint/checkpoint.h"
 #include "common/rpc/wire_format.h"
+#include "tests/support/checkpoint_fixture.h"
+#include "tests/support/scratch_dir.h"
 #include "tests/worker/fake_coordinator.h"
 #include "worker/checkpoint_cache.h"
 
@@ -47,11 +49,7 @@ int Count(const std::vector<v1::WorkerMessage>& all, v1::WorkerMessage::KindCase
 class CoordinatorSessionTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    root_ = fs::temp_directory_path() /
-            ("rtdiff_coordinator_session_test_" + std::to_string(::getpid()) + "_" +
-             ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(root_);
-    fs::create_directories(root_);
+    root_ = scratch_.path();
     checkpoint_dir_ = (root_ / "served").string();
     auto digest = testing::MakeTinyCheckpoint(checkpoint_dir_);
     ASSERT_TRUE(digest.ok()) << digest.status();
@@ -65,7 +63,6 @@ class CoordinatorSessionTest : public ::testing::Test {
   void TearDown() override {
     StopWorker();
     server_.reset();
-    fs::remove_all(root_);
   }
 
   void StartWorker() {
@@ -135,6 +132,7 @@ class CoordinatorSessionTest : public ::testing::Test {
     return registered_events_.load() >= n;
   }
 
+  testing::ScratchDir scratch_{"coordinator_session_test"};  // first: outlives what uses its files
   fs::path root_;
   std::string checkpoint_dir_, digest_;
   FakeCoordinator coordinator_;

@@ -7,7 +7,6 @@
 #include <sstream>
 #include <thread>
 
-#include "common/base/rng.h"
 #include "common/base/sha256.h"
 #include "common/checkpoint/checkpoint.h"
 
@@ -26,47 +25,6 @@ std::string ReadBytes(const fs::path& path) {
 }
 
 }  // namespace
-
-absl::StatusOr<std::string> MakeTinyCheckpoint(const std::string& dir, int64_t sampling_steps) {
-  ModelSpec spec;
-  spec.env_name = "maze2d-umaze";
-  spec.layout = {Direction::kReverse, /*obs_dim=*/4, /*action_dim=*/2, /*horizon=*/4};
-  spec.net.width = 16;
-  spec.net.depth = 1;
-  spec.edm.sampling_steps = sampling_steps;
-  NormalizerStats stats;
-  stats.obs_mean = {1.5f, 2.0f, 0.0f, 0.0f};
-  stats.obs_std = {0.7f, 0.9f, 1.3f, 1.1f};
-  stats.action_mean = {0.0f, 0.0f};
-  stats.action_std = {0.6f, 0.5f};
-  stats.delta_mean = {0.0f, 0.0f, 0.0f, 0.0f};
-  stats.delta_std = {0.03f, 0.03f, 0.2f, 0.2f};
-  stats.reward_std = 0.5f;
-  stats.terminal_std = 0.2f;
-  absl::StatusOr<std::unique_ptr<DiffusionModel>> model = DiffusionModel::Create(spec, stats, 5);
-  if (!model.ok()) return model.status();
-
-  Dataset data;
-  data.observations = FloatMatrix(20, 4);
-  Rng rng(17);
-  for (float& v : data.observations.data) v = static_cast<float>(rng.Normal());
-  data.actions = FloatMatrix(20, 2);
-  data.rewards.assign(20, 0.0f);
-  data.terminals.assign(20, 0);
-  data.timeouts.assign(20, 0);
-  data.terminals[7] = 1;
-  data.timeouts[19] = 1;
-  TrainSummary summary;
-  summary.steps_requested = summary.steps_done = 1;
-  summary.batch = 4;
-  summary.lr = 3e-4;
-  summary.loss_log = {{1, 1.0, 3e-4}};
-  if (absl::Status saved = SaveCheckpoint(dir, **model, summary, BuildStatePool(data), false);
-      !saved.ok()) {
-    return saved;
-  }
-  return Sha256OfFile((fs::path(dir) / kManifestFile).string());
-}
 
 void FakeCoordinator::AddCheckpoint(const std::string& digest, const std::string& dir) {
   absl::MutexLock lock(&mu_);

@@ -1,5 +1,5 @@
-// Test doubles for the worker: a tiny real checkpoint, and an in-process fake of the
-// coordinator's WorkerGateway served on 127.0.0.1 by a real gRPC server.
+// A test double for the worker: an in-process fake of the coordinator's WorkerGateway served on
+// 127.0.0.1 by a real gRPC server (the checkpoints it serves: tests/support/checkpoint_fixture.h).
 //
 // FakeCoordinator::FetchCheckpoint streams the files of the checkpoints it was given, in 1000-byte
 // chunks, optionally corrupting one file. Connect runs a scripted session: it records every
@@ -27,11 +27,6 @@
 #include "rtdiff/v1/worker.grpc.pb.h"
 
 namespace rtdiff::testing {
-
-// Saves a tiny reverse-direction checkpoint (obs 4, action 2, horizon 4, width 16, depth 1,
-// `sampling_steps` default steps, 20 pool states, no OOD detector) into `dir` and returns its
-// digest, sha256(manifest.json).
-absl::StatusOr<std::string> MakeTinyCheckpoint(const std::string& dir, int64_t sampling_steps = 4);
 
 class FakeCoordinator final : public v1::WorkerGateway::Service {
  public:

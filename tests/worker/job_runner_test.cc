@@ -10,6 +10,8 @@
 #include <optional>
 #include <thread>
 
+#include "tests/support/checkpoint_fixture.h"
+#include "tests/support/scratch_dir.h"
 #include "tests/worker/fake_coordinator.h"
 
 namespace rtdiff {
@@ -71,10 +73,7 @@ void ExpectSameBatch(const TransitionBatch& a, const TransitionBatch& b) {
 class JobRunnerTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("rtdiff_job_runner_test_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
+    dir_ = scratch_.path() / "ckpt";
     ASSERT_TRUE(testing::MakeTinyCheckpoint(dir_.string()).ok());
     options_.ood_truncation = false;
     options_.states_per_job = 3;
@@ -84,7 +83,6 @@ class JobRunnerTest : public ::testing::Test {
     ASSERT_TRUE(metrics.ok());
     metrics_ = std::move(metrics).value();
   }
-  void TearDown() override { fs::remove_all(dir_); }
 
   std::shared_ptr<const Synthesizer> MakeSynth(const SynthesisOptions& options) {
     auto checkpoint = LoadCheckpoint(dir_.string());
@@ -119,6 +117,7 @@ class JobRunnerTest : public ::testing::Test {
     return spec;
   }
 
+  testing::ScratchDir scratch_{"job_runner_test"};  // first: outlives what uses its files
   fs::path dir_;
   SynthesisOptions options_;
   std::unique_ptr<WorkerMetrics> metrics_;

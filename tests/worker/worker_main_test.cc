@@ -14,6 +14,7 @@
 
 #include "common/runtime/child_process.h"
 #include "tests/support/probes.h"
+#include "tests/support/scratch_dir.h"
 #include "tests/worker/fake_coordinator.h"
 #include "worker/coordinator_session.h"
 
@@ -40,14 +41,8 @@ class WorkerProcess : public ChildProcess {
 
 class WorkerMainTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    root_ = fs::temp_directory_path() /
-            ("rtdiff_worker_main_test_" + std::to_string(::getpid()) + "_" +
-             ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(root_);
-    fs::create_directories(root_);
-  }
-  void TearDown() override { fs::remove_all(root_); }
+  void SetUp() override { root_ = scratch_.path(); }
+  testing::ScratchDir scratch_{"worker_main_test"};  // first: outlives what uses its files
   fs::path root_;
 };
 

@@ -22,9 +22,12 @@ from rtdiff.v1 import synthesis_pb2 as pb
 from rtdiff.v1 import synthesis_pb2_grpc as pb_grpc
 
 _SYNTHESIZE = "/rtdiff.v1.SynthesisService/Synthesize"
-_OPTIONS = ("sampling_steps", "ood_truncation", "dis_m", "noise_control", "noises_per_state",
-            "states_per_job", "rewards")
-_REWARDS = {"model": pb.REWARD_SOURCE_MODEL, "env": pb.REWARD_SOURCE_ENV}
+# The options are the proto's SynthesisOptions fields, named as the options table of
+# common/synthesis/synthesis_options.h names them; the coordinator checks their ranges.
+_OPTIONS = tuple(f.name for f in pb.SynthesisOptions.DESCRIPTOR.fields)
+# "model" -> REWARD_SOURCE_MODEL, "env" -> REWARD_SOURCE_ENV (UNSPECIFIED is not a choice).
+_REWARDS = {v.name[len("REWARD_SOURCE_"):].lower(): v.number
+            for v in pb.RewardSource.DESCRIPTOR.values if v.number != 0}
 # The keys of every batch: D4RL's, plus next_observations and timeouts.
 BATCH_KEYS = ("observations", "actions", "rewards", "next_observations", "terminals", "timeouts")
 
@@ -181,7 +184,8 @@ class Client:
         for key, value in options.items():
             if key == "rewards":
                 if value not in _REWARDS:
-                    raise ValueError("rewards: %r, expected 'model' or 'env'" % (value,))
+                    raise ValueError("rewards: %r, expected %s" % (
+                        value, " or ".join(repr(k) for k in _REWARDS)))
                 value = _REWARDS[value]
             setattr(request.options, key, value)
         if initial_states is not None:

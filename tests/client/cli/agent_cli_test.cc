@@ -12,6 +12,7 @@
 #include "common/data/d4rl_hdf5.h"
 #include "tests/support/cli_runner.h"
 #include "tests/support/probes.h"
+#include "tests/support/scratch_dir.h"
 
 namespace rtdiff {
 namespace {
@@ -30,21 +31,15 @@ std::string Slurp(const std::string& path) {
 class AgentCliTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    dir_ = new fs::path(fs::temp_directory_path() /
-                        ("rtdiff_agent_cli_test_" + std::to_string(::getpid())));
-    fs::remove_all(*dir_);
-    fs::create_directories(*dir_);
+    dir_ = new testing::ScratchDir("agent_cli_test");
     const RunResult gen = RunRtdiff(
         "dataset generate --env maze2d-umaze --steps 5000 --seed 2 "
         "--action-noise 0.5 --out " +
         Path("umaze.hdf5"));
     ASSERT_EQ(gen.exit_code, 0) << gen.output;
   }
-  static void TearDownTestSuite() {
-    fs::remove_all(*dir_);
-    delete dir_;
-  }
-  static std::string Path(const std::string& name) { return (*dir_ / name).string(); }
+  static void TearDownTestSuite() { delete dir_; }
+  static std::string Path(const std::string& name) { return dir_->Path(name); }
   // A synthetic-looking file: the dataset's rows with next_observations, `obs_dim` columns.
   static std::string WriteSynthetic(const std::string& name, int64_t obs_dim, bool with_next) {
     Dataset d = *ReadD4rlFile(Path("umaze.hdf5"));
@@ -69,10 +64,10 @@ class AgentCliTest : public ::testing::Test {
   }
   static std::string Small() { return " --hidden 32 --batch 64 --eval-episodes 2 "; }
 
-  static fs::path* dir_;
+  static testing::ScratchDir* dir_;
 };
 
-fs::path* AgentCliTest::dir_ = nullptr;
+testing::ScratchDir* AgentCliTest::dir_ = nullptr;
 
 TEST_F(AgentCliTest, TrainWritesTheCurveTheReportAndAJsonLastLine) {
   const std::string run = Path("run-iql");

@@ -18,6 +18,7 @@
 #include "common/data/synthetic_file.h"
 #include "common/env/env_reward.h"
 #include "tests/support/cli_runner.h"
+#include "tests/support/scratch_dir.h"
 
 namespace rtdiff {
 namespace {
@@ -49,10 +50,7 @@ class AnalyzeCliTest : public ::testing::Test {
  protected:
   // One dataset, two tiny models (Maze2D and an unknown env) and one synthetic file for all tests.
   static void SetUpTestSuite() {
-    root_ = new fs::path(fs::temp_directory_path() /
-                         ("rtdiff_analyze_cli_test_" + std::to_string(::getpid())));
-    fs::remove_all(*root_);
-    fs::create_directories(*root_);
+    root_ = new testing::ScratchDir("analyze_cli_test");
     const std::string train_flags =
         " --width 32 --depth 1 --steps 50 --horizon 4 --ood-features raw --ood-clusters 8";
     const std::vector<std::string> steps = {
@@ -71,13 +69,10 @@ class AnalyzeCliTest : public ::testing::Test {
       }
     }
   }
-  static void TearDownTestSuite() {
-    fs::remove_all(*root_);
-    delete root_;
-  }
+  static void TearDownTestSuite() { delete root_; }
   void SetUp() override { ASSERT_TRUE(setup_ok_) << setup_log_; }
 
-  static std::string Path(const std::string& name) { return (*root_ / name).string(); }
+  static std::string Path(const std::string& name) { return root_->Path(name); }
   static std::string Data() { return Path("data.hdf5"); }
   static std::string Model() { return Path("model"); }
   static std::string UnknownEnvModel() { return Path("model_unknown_env"); }
@@ -86,12 +81,12 @@ class AnalyzeCliTest : public ::testing::Test {
     return "--model " + Model() + " --data " + Data() + " --synthetic " + Synthetic();
   }
 
-  static fs::path* root_;
+  static testing::ScratchDir* root_;
   static bool setup_ok_;
   static std::string setup_log_;
 };
 
-fs::path* AnalyzeCliTest::root_ = nullptr;
+testing::ScratchDir* AnalyzeCliTest::root_ = nullptr;
 bool AnalyzeCliTest::setup_ok_ = false;
 std::string AnalyzeCliTest::setup_log_;
 
@@ -157,7 +152,7 @@ TEST_F(AnalyzeCliTest, ReadableReportNamesEachPart) {
 }
 
 TEST_F(AnalyzeCliTest, PlotWritesAPngAndNoTemporaryFiles) {
-  const fs::path dir = *root_ / "plot_ok";
+  const fs::path dir = root_->path() / "plot_ok";
   fs::create_directories(dir);
   const fs::path png = dir / "trajectories.png";
   const RunResult run = RunRtdiff("analyze --json --plot " + png.string() + " " + Inputs());
@@ -171,10 +166,10 @@ TEST_F(AnalyzeCliTest, PlotWritesAPngAndNoTemporaryFiles) {
 
 TEST_F(AnalyzeCliTest, PlotWithoutMatplotlibExitsOneAndLeavesNoPng) {
   // A matplotlib package that fails to import shadows Debian's.
-  const fs::path fake = *root_ / "no_matplotlib";
+  const fs::path fake = root_->path() / "no_matplotlib";
   fs::create_directories(fake / "matplotlib");
   std::ofstream(fake / "matplotlib" / "__init__.py") << "raise ImportError('not installed')\n";
-  const fs::path dir = *root_ / "plot_fail";
+  const fs::path dir = root_->path() / "plot_fail";
   fs::create_directories(dir);
   const fs::path png = dir / "trajectories.png";
   const RunResult run =

@@ -8,6 +8,7 @@
 
 #include "common/data/d4rl_hdf5.h"
 #include "tests/support/cli_runner.h"
+#include "tests/support/scratch_dir.h"
 
 namespace rtdiff {
 namespace {
@@ -20,16 +21,10 @@ using testing::RunRtdiff;
 
 class CliTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("rtdiff_cli_test_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
+  void SetUp() override { dir_ = scratch_.path(); }
   std::string Path(const std::string& name) const { return (dir_ / name).string(); }
 
+  testing::ScratchDir scratch_{"cli_test"};  // first: outlives what uses its files
   fs::path dir_;
 };
 

@@ -15,6 +15,7 @@
 #include "common/data/d4rl_hdf5.h"
 #include "common/data/dataset_file.h"
 #include "tests/support/cli_runner.h"
+#include "tests/support/scratch_dir.h"
 
 namespace rtdiff {
 namespace {
@@ -65,25 +66,19 @@ Dataset HopperShaped(bool with_next) {
 class DatasetCliTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    root_ = new fs::path(fs::temp_directory_path() /
-                         ("rtdiff_dataset_cli_test_" + std::to_string(::getpid())));
-    fs::remove_all(*root_);
-    fs::create_directories(*root_);
+    root_ = new testing::ScratchDir("dataset_cli_test");
     setup_ok_ = WriteD4rlFile(Path("hopper.hdf5"), HopperShaped(false)).ok();
   }
-  static void TearDownTestSuite() {
-    fs::remove_all(*root_);
-    delete root_;
-  }
+  static void TearDownTestSuite() { delete root_; }
   void SetUp() override { ASSERT_TRUE(setup_ok_); }
 
-  static std::string Path(const std::string& name) { return (*root_ / name).string(); }
+  static std::string Path(const std::string& name) { return root_->Path(name); }
 
-  static fs::path* root_;
+  static testing::ScratchDir* root_;
   static bool setup_ok_;
 };
 
-fs::path* DatasetCliTest::root_ = nullptr;
+testing::ScratchDir* DatasetCliTest::root_ = nullptr;
 bool DatasetCliTest::setup_ok_ = false;
 
 TEST_F(DatasetCliTest, AnUnsimulatedShapeGoesThroughMinariTrainSynthesizeAnalyzeAndBack) {

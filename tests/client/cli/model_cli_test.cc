@@ -8,8 +8,9 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
-#include "common/checkpoint/checkpoint.h"
+#include "tests/support/checkpoint_fixture.h"
 #include "tests/support/cli_runner.h"
+#include "tests/support/scratch_dir.h"
 
 namespace rtdiff {
 namespace {
@@ -23,39 +24,14 @@ using testing::RunRtdiff;
 class ModelCliTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    root_ = fs::temp_directory_path() /
-            ("rtdiff_model_cli_test_" + std::to_string(::getpid()) + "_" +
-             ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(root_);
-    fs::create_directories(root_);
+    root_ = scratch_.path();
     dir_ = (root_ / "ckpt").string();
 
-    ModelSpec spec;
-    spec.env_name = "maze2d-umaze";
-    spec.layout = {Direction::kReverse, /*obs_dim=*/4, /*action_dim=*/2, /*horizon=*/4};
-    spec.net.width = 32;
-    spec.net.depth = 2;
-    NormalizerStats stats;
-    stats.obs_mean = {1.5f, 2.0f, 0.0f, 0.0f};
-    stats.obs_std = {0.7f, 0.9f, 1.3f, 1.1f};
-    stats.action_mean = {0.0f, 0.0f};
-    stats.action_std = {0.6f, 0.6f};
-    stats.delta_mean = {0.0f, 0.0f, 0.0f, 0.0f};
-    stats.delta_std = {0.03f, 0.03f, 0.2f, 0.2f};
-    stats.reward_std = 0.4f;
-    absl::StatusOr<std::unique_ptr<DiffusionModel>> model = DiffusionModel::Create(spec, stats, 1);
-    ASSERT_TRUE(model.ok()) << model.status();
-    TrainSummary summary;
-    summary.steps_requested = summary.steps_done = 100;
-    summary.final_loss = 0.5;
-    summary.loss_log = {{100, 0.5, 0.0}};
-    StatePool pool;
-    pool.states = FloatMatrix(6, 4);
-    pool.terminal.assign(6, 0);
-    ASSERT_TRUE(SaveCheckpoint(dir_, **model, summary, pool, /*overwrite=*/false).ok());
+    const absl::StatusOr<std::string> made = testing::MakeTinyCheckpoint(dir_);
+    ASSERT_TRUE(made.ok()) << made.status();
   }
-  void TearDown() override { fs::remove_all(root_); }
 
+  testing::ScratchDir scratch_{"model_cli_test"};  // first: outlives what uses its files
   fs::path root_;
   std::string dir_;
 };
@@ -67,7 +43,7 @@ TEST_F(ModelCliTest, InspectJsonPrintsTheManifestOnTheLastLine) {
   EXPECT_EQ(manifest["schema_version"], 2);
   EXPECT_EQ(manifest["encoding"]["states"], "increments");
   EXPECT_EQ(manifest["direction"], "reverse");
-  EXPECT_EQ(manifest["state_pool"]["rows"], 6);
+  EXPECT_EQ(manifest["state_pool"]["rows"], 20);
   EXPECT_EQ(manifest["files"].size(), 3u);
 }
 
@@ -75,8 +51,8 @@ TEST_F(ModelCliTest, InspectSummarisesTheCheckpoint) {
   const RunResult run = RunRtdiff("model inspect " + dir_);
   ASSERT_EQ(run.exit_code, 0) << run.output;
   for (const char* part :
-       {"maze2d-umaze", "reverse, horizon 4", "width 32, depth 2", "parameters", "100/100 steps",
-        "6 states", "weights.pt", "state_pool.bin", "loss_log.csv", "sha256"}) {
+       {"maze2d-umaze", "reverse, horizon 4", "width 16, depth 1", "parameters", "1/1 steps",
+        "20 states", "weights.pt", "state_pool.bin", "loss_log.csv", "sha256"}) {
     EXPECT_NE(run.output.find(part), std::string::npos) << part << " not in:\n" << run.output;
   }
 }

@@ -12,6 +12,7 @@
 #include "client/rl/online_training.h"
 #include "common/data/d4rl_hdf5.h"
 #include "common/runtime/compute_threads.h"
+#include "tests/support/scratch_dir.h"
 
 namespace rtdiff {
 namespace {
@@ -22,9 +23,7 @@ class LocomotionDatasetsTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     ASSERT_TRUE(ConfigureComputeThreads(1).ok());
-    root_ = new std::string(
-        (fs::temp_directory_path() / ("locomotion_datasets_test." + std::to_string(::getpid())))
-            .string());
+    root_ = new testing::ScratchDir("locomotion_datasets_test");
     OnlineTrainingOptions o;
     o.env = "hopper";
     o.steps = 3000;
@@ -38,11 +37,10 @@ class LocomotionDatasetsTest : public ::testing::Test {
     report_ = new OnlineTrainingReport(*report);
   }
   static void TearDownTestSuite() {
-    fs::remove_all(*root_);
     delete root_;
     delete report_;
   }
-  static std::string Run() { return (fs::path(*root_) / "sac-hopper").string(); }
+  static std::string Run() { return root_->Path("sac-hopper"); }
 
   static void ExpectD4rlFlags(const Dataset& d) {
     ASSERT_FALSE(d.next_observations.empty());
@@ -56,10 +54,10 @@ class LocomotionDatasetsTest : public ::testing::Test {
     }
   }
 
-  static std::string* root_;
+  static testing::ScratchDir* root_;
   static OnlineTrainingReport* report_;
 };
-std::string* LocomotionDatasetsTest::root_ = nullptr;
+testing::ScratchDir* LocomotionDatasetsTest::root_ = nullptr;
 OnlineTrainingReport* LocomotionDatasetsTest::report_ = nullptr;
 
 TEST_F(LocomotionDatasetsTest, AnOnlineRunWritesItsCurvePoliciesAndEveryTransition) {
@@ -130,7 +128,7 @@ TEST_F(LocomotionDatasetsTest, BadLevelsRunsAndEnvsAreRefusedNamingThem) {
   o.policy_run = Run();
   s = GenerateLocomotionDataset(*FindEnvSpec("walker2d"), o).status();
   EXPECT_NE(s.message().find("is a run on hopper, not walker2d"), std::string::npos) << s;
-  o.policy_run = (fs::path(*root_) / "nowhere").string();
+  o.policy_run = root_->Path("nowhere");
   s = GenerateLocomotionDataset(hopper, o).status();
   EXPECT_NE(s.message().find("nowhere"), std::string::npos) << s;
   o.level = "random";

@@ -10,6 +10,7 @@
 
 #include "common/base/rng.h"
 #include "common/runtime/compute_threads.h"
+#include "tests/support/scratch_dir.h"
 
 namespace rtdiff {
 namespace {
@@ -87,8 +88,8 @@ TEST(SacAgentTest, SampledActionsStayInBoundsWithTheirLogProbability) {
 }
 
 TEST(SacAgentTest, APolicyFileRoundTripsAndAWrongOneIsRefusedNamingIt) {
-  const fs::path dir = fs::temp_directory_path() / ("sac_agent_test." + std::to_string(::getpid()));
-  fs::create_directories(dir);
+  const testing::ScratchDir scratch("sac_agent_test");
+  const fs::path& dir = scratch.path();
   auto trained = Make(7);
   Rng rng(9);
   for (int u = 0; u < 20; ++u) trained->Update(Batch(rng, *trained, 32));
@@ -110,7 +111,6 @@ TEST(SacAgentTest, APolicyFileRoundTripsAndAWrongOneIsRefusedNamingIt) {
   const absl::Status junk = fresh->LoadPolicy((dir / "junk.pt").string());
   EXPECT_EQ(junk.code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_NE(junk.message().find("junk.pt: not a policy file"), std::string::npos) << junk;
-  fs::remove_all(dir);
 }
 
 TEST(SacAgentTest, BadOptionsAreRefusedNamingTheField) {

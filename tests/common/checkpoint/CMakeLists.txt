@@ -1,1 +1,1 @@
-rtdiff_cc_test(NAME checkpoint_test SRCS checkpoint_test.cc DEPS rtdiff::checkpoint rtdiff::model_fixtures LABELS fast)
+rtdiff_cc_test(NAME checkpoint_test SRCS checkpoint_test.cc DEPS rtdiff::scratch_dir rtdiff::checkpoint rtdiff::model_fixtures LABELS fast)

@@ -17,6 +17,7 @@
 #include "common/base/durable_file.h"
 #include "common/base/sha256.h"
 #include "tests/support/model_fixtures.h"
+#include "tests/support/scratch_dir.h"
 
 namespace rtdiff {
 namespace {
@@ -46,7 +47,8 @@ TEST(Sha256Test, MatchesKnownVectors) {
 }
 
 TEST(Sha256Test, FileDigestStreamsAcrossChunksAndMatchesTheBufferDigest) {
-  const fs::path path = fs::temp_directory_path() / ("rtdiff_sha256_" + std::to_string(::getpid()));
+  const testing::ScratchDir scratch("sha256");
+  const fs::path path = scratch.path() / "bytes";
   std::string bytes(200000, '\0');  // spans several 64 KiB read chunks
   for (size_t i = 0; i < bytes.size(); ++i) bytes[i] = static_cast<char>((i * 131) % 251);
   WriteText(path, bytes);
@@ -63,11 +65,7 @@ TEST(Sha256Test, FileDigestStreamsAcrossChunksAndMatchesTheBufferDigest) {
 class CheckpointTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    root_ = fs::temp_directory_path() /
-            ("rtdiff_checkpoint_test_" + std::to_string(::getpid()) + "_" +
-             ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(root_);
-    fs::create_directories(root_);
+    root_ = scratch_.path();
     dir_ = (root_ / "ckpt").string();
 
     ModelSpec spec;
@@ -109,7 +107,6 @@ class CheckpointTest : public ::testing::Test {
     data.timeouts[19] = 1;
     pool_ = BuildStatePool(data);
   }
-  void TearDown() override { fs::remove_all(root_); }
 
   absl::Status Save(bool overwrite = false) {
     return SaveCheckpoint(dir_, *model_, summary_, pool_, overwrite);
@@ -127,6 +124,7 @@ class CheckpointTest : public ::testing::Test {
     return c;
   }
 
+  testing::ScratchDir scratch_{"checkpoint_test"};  // first: outlives what uses its files
   fs::path root_;
   std::string dir_;
   std::unique_ptr<DiffusionModel> model_;

@@ -18,6 +18,7 @@
 #include "common/data/d4rl_hdf5.h"
 #include "common/data/dataset_file.h"
 #include "common/data/npz_file.h"
+#include "tests/support/scratch_dir.h"
 
 namespace rtdiff {
 namespace {
@@ -117,14 +118,7 @@ void ExpectSameDataset(const Dataset& a, const Dataset& b) {
 
 class MinariDatasetTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("rtdiff_minari_test_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
+  void SetUp() override { dir_ = scratch_.path(); }
   std::string Path(const std::string& name) const { return (dir_ / name).string(); }
 
   MinariWriteOptions Options(const std::string& id = "rtdiff/test/sample-v0") const {
@@ -144,6 +138,7 @@ class MinariDatasetTest : public ::testing::Test {
     return r.output;
   }
 
+  testing::ScratchDir scratch_{"minari_test"};  // first: outlives what uses its files
   fs::path dir_;
 };
 

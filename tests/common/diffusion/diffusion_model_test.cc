@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "tests/support/model_fixtures.h"
+#include "tests/support/scratch_dir.h"
 
 namespace rtdiff {
 namespace {
@@ -193,13 +194,8 @@ TEST(DiffusionModelTest, UnconditionalTransitionModelTakesNoConditionColumns) {
 
 class DiffusionModelWeightsTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ =
-        fs::temp_directory_path() / ("rtdiff_diffusion_model_test_" + std::to_string(::getpid()));
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  fs::path dir_;
+  testing::ScratchDir scratch_{"diffusion_model_test"};
+  const fs::path dir_ = scratch_.path();
 };
 
 TEST_F(DiffusionModelWeightsTest, LoadedWeightsSampleBitIdentically) {

@@ -1,8 +1,10 @@
 #include "common/rpc/wire_format.h"
 
+#include <google/protobuf/descriptor.h>
 #include <gtest/gtest.h>
 
 #include <cstring>
+#include <type_traits>
 
 namespace rtdiff {
 namespace {
@@ -105,6 +107,28 @@ TEST(WireFormatTest, StatusesAndOptionsCrossTheWireUnchanged) {
   const SynthesisOptions d = FromWireOptions(v1::SynthesisOptions());
   EXPECT_EQ(d.states_per_job, SynthesisOptions().states_per_job);
   EXPECT_EQ(d.dis_m, SynthesisOptions().dis_m);
+}
+
+// FromWireOptions and ToWireOptions convert by the rows' names: every row needs an optional proto
+// field of that name and of its type, and the proto no field without a row.
+TEST(WireFormatTest, EveryOptionRowHasAnOptionalProtoFieldOfItsTypeAndNoFieldLacksARow) {
+  using google::protobuf::FieldDescriptor;
+  const google::protobuf::Descriptor* d = v1::SynthesisOptions::descriptor();
+  int rows = 0;
+  const SynthesisOptions o;
+  VisitSynthesisOptions(o, [&](const auto& row, const auto& field) {
+    ++rows;
+    const FieldDescriptor* f = d->FindFieldByName(row.name);
+    ASSERT_NE(f, nullptr) << row.name << " has no field in rtdiff.v1.SynthesisOptions";
+    EXPECT_TRUE(f->has_presence()) << row.name << " must be `optional` (unset = default)";
+    using T = std::decay_t<decltype(field)>;
+    FieldDescriptor::CppType want = FieldDescriptor::CPPTYPE_ENUM;
+    if constexpr (std::is_same_v<T, int64_t>) want = FieldDescriptor::CPPTYPE_INT64;
+    if constexpr (std::is_same_v<T, double>) want = FieldDescriptor::CPPTYPE_DOUBLE;
+    if constexpr (std::is_same_v<T, bool>) want = FieldDescriptor::CPPTYPE_BOOL;
+    EXPECT_EQ(f->cpp_type(), want) << row.name;
+  });
+  EXPECT_EQ(rows, d->field_count());
 }
 
 }  // namespace

@@ -28,8 +28,8 @@
 // This is a measurement tool, not a test: nothing here asserts a speed.
 //
 // Thread-safety: one benchmark at a time per process (it sets the process's compute threads).
-#ifndef RTDIFF_BENCH_SERVICE_BENCHMARK_H_
-#define RTDIFF_BENCH_SERVICE_BENCHMARK_H_
+#ifndef RTDIFF_CLIENT_BENCH_SERVICE_BENCHMARK_H_
+#define RTDIFF_CLIENT_BENCH_SERVICE_BENCHMARK_H_
 
 #include <cstdint>
 #include <optional>
@@ -51,7 +51,7 @@ struct ServiceBenchOptions {
   int64_t stream_transitions = 20000000;
   std::string bin_dir;  // where rtdiff-coordinator and rtdiff-worker are; "" = ours
   // When both are set, the streaming run is also read by the Python client: `python_script`
-  // (bench/python_stream.py) run with /usr/bin/python3 and PYTHONPATH=`python_dir` (the
+  // (client/bench/python_stream.py) run with /usr/bin/python3 and PYTHONPATH=`python_dir` (the
   // build's python/ folder), alternated with the C++ client twice, the best of each kept.
   std::string python_dir;
   std::string python_script;
@@ -167,4 +167,4 @@ struct ServiceLoadPoint {
 
 }  // namespace rtdiff
 
-#endif  // RTDIFF_BENCH_SERVICE_BENCHMARK_H_
+#endif  // RTDIFF_CLIENT_BENCH_SERVICE_BENCHMARK_H_

@@ -1,4 +1,4 @@
-#include "bench/service_benchmark.h"
+#include "client/bench/service_benchmark.h"
 
 #include <arpa/inet.h>
 #include <netinet/in.h>
@@ -218,7 +218,7 @@ struct PythonStreamRun {
   double cpu_seconds = 0;
 };
 
-// bench/python_stream.py reading the streaming request from `target`; its JSON line.
+// client/bench/python_stream.py reading the streaming request from `target`; its JSON line.
 absl::StatusOr<PythonStreamRun> RunPythonStream(const ServiceBenchOptions& o,
                                                 const std::string& target, const std::string& dir,
                                                 int round) {

@@ -3,7 +3,7 @@
 # random policy over many episodes (D4RL's reference minimum), the controller planning each
 # episode afresh, and D4RL's reference procedure (one controller kept across episodes).
 #
-#   bash bench/maze2d_fidelity.sh [build_dir] [random_episodes] [controller_episodes] [seed]
+#   bash experiments/maze2d_fidelity.sh [build_dir] [random_episodes] [controller_episodes] [seed]
 set -euo pipefail
 BUILD_DIR="${1:-build}"
 RANDOM_EPISODES="${2:-1000}"

@@ -5,7 +5,7 @@
 # analysis against MuJoCo. About 10 minutes on this 2-core machine; a smoke test, not a result
 # (the SAC runs are far too short to reach any D4RL level).
 #
-#   bash bench/locomotion_smoke.sh [build_dir] [out_dir]
+#   bash experiments/locomotion_smoke.sh [build_dir] [out_dir]
 #
 # RTDIFF_SMOKE_ENVS (halfcheetah hopper walker2d), RTDIFF_SMOKE_ROWS (20000),
 # RTDIFF_SMOKE_SAC_STEPS (20000).

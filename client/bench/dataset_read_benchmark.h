@@ -13,8 +13,8 @@
 // This is a measurement tool, not a test: nothing here asserts a speed.
 //
 // Thread-safety: one benchmark at a time per process (it resets the process's VmHWM).
-#ifndef RTDIFF_BENCH_DATASET_READ_BENCHMARK_H_
-#define RTDIFF_BENCH_DATASET_READ_BENCHMARK_H_
+#ifndef RTDIFF_CLIENT_BENCH_DATASET_READ_BENCHMARK_H_
+#define RTDIFF_CLIENT_BENCH_DATASET_READ_BENCHMARK_H_
 
 #include <cstdint>
 #include <string>
@@ -43,4 +43,4 @@ struct DatasetReadResult {
 
 }  // namespace rtdiff
 
-#endif  // RTDIFF_BENCH_DATASET_READ_BENCHMARK_H_
+#endif  // RTDIFF_CLIENT_BENCH_DATASET_READ_BENCHMARK_H_

@@ -4,7 +4,7 @@
 # (the paper's Table 7 transition types, with and without the OOD detector), plus the forward
 # "Short" baseline (horizon 3). Same model size, training budget and synthesis budget for all.
 #
-#   bash bench/reverse_vs_forward.sh [build_dir] [out_dir] [train_steps] [width] [depth]
+#   bash experiments/reverse_vs_forward.sh [build_dir] [out_dir] [train_steps] [width] [depth]
 #
 # Prints one table row per (direction, detector) and writes every artefact under out_dir.
 set -euo pipefail

@@ -1,4 +1,4 @@
-#include "bench/dataset_read_benchmark.h"
+#include "client/bench/dataset_read_benchmark.h"
 
 #include <malloc.h>
 

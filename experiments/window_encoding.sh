@@ -7,7 +7,7 @@
 # share of transitions inside walls, kept length, In2Out, and how often the model's reward agrees with the env's reward of the same s
 # (rounded at 0.5). Same data, seeds and budget for every variant; one row per variant.
 #
-#   bash bench/window_encoding.sh [build_dir] [out_dir]
+#   bash experiments/window_encoding.sh [build_dir] [out_dir]
 #
 # Variants: RTDIFF_ENCODING_VARIANTS, entries direction:encoding:reward_weight[:train_seed]
 # (default below; the seed defaults to 0).

@@ -2,11 +2,11 @@
 # The locomotion numbers of docs/results.md ("Locomotion"), end to end, for each env: a 300k-step
 # SAC run, D4RL's random / medium / medium-replay datasets from it (1M rows, seed 0), TD3+BC and
 # IQL without augmentation on medium-replay (100k updates, seeds 0–2), and reverse synthesis on
-# hopper-medium-replay (bench/locomotion_reverse.sh). Steps whose output exists are skipped, so
+# hopper-medium-replay (experiments/locomotion_reverse.sh). Steps whose output exists are skipped, so
 # an interrupted run resumes. About 45 min per SAC run and 10 min per agent run on this 2-core
 # machine, one at a time; the whole script is most of a working day.
 #
-#   bash bench/locomotion_experiment.sh [build_dir] [out_dir]
+#   bash experiments/locomotion_experiment.sh [build_dir] [out_dir]
 #
 # RTDIFF_LOCO_ENVS (halfcheetah hopper walker2d), RTDIFF_LOCO_SEEDS (0 1 2).
 set -euo pipefail

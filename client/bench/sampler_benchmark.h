@@ -37,8 +37,8 @@
 //
 // Thread-safety: run one benchmark at a time per process (it changes global thread settings when
 // `intra_op_threads` > 0, and concurrent work would distort its timings).
-#ifndef RTDIFF_BENCH_SAMPLER_BENCHMARK_H_
-#define RTDIFF_BENCH_SAMPLER_BENCHMARK_H_
+#ifndef RTDIFF_CLIENT_BENCH_SAMPLER_BENCHMARK_H_
+#define RTDIFF_CLIENT_BENCH_SAMPLER_BENCHMARK_H_
 
 #include <cstdint>
 #include <string>
@@ -119,4 +119,4 @@ struct SamplerBenchResult {
 
 }  // namespace rtdiff
 
-#endif  // RTDIFF_BENCH_SAMPLER_BENCHMARK_H_
+#endif  // RTDIFF_CLIENT_BENCH_SAMPLER_BENCHMARK_H_

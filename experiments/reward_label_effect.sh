@@ -8,7 +8,7 @@
 # then 20,000 transitions synthesized (32 Heun steps) and `rtdiff analyze`d: MuJoCo one-step model
 # error, kept length, In2Out. Same states, actions, seeds and budget for every variant.
 #
-#   bash bench/reward_label_effect.sh [build_dir] [out_dir]     (RTDIFF_REWARD_SEEDS="0 1")
+#   bash experiments/reward_label_effect.sh [build_dir] [out_dir]     (RTDIFF_REWARD_SEEDS="0 1")
 set -euo pipefail
 BUILD_DIR="${1:-build}"
 OUT="${2:-out/reward_label_effect}"

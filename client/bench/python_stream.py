@@ -3,7 +3,7 @@
 with rtdiff.Client into a numpy replay buffer (1M rows, a ring: every batch is copied in as a
 trainer would), timed in this process. Prints one JSON object.
 
-    PYTHONPATH=DIR /usr/bin/python3 bench/python_stream.py TARGET MODEL N SEED
+    PYTHONPATH=DIR /usr/bin/python3 client/bench/python_stream.py TARGET MODEL N SEED
 """
 import json
 import resource

@@ -6,7 +6,7 @@
 # every dataset, model, file and RL run that exists, so it can run in several sittings; the table
 # says how many runs of the plan are done.
 #
-#   bash bench/agent_experiment.sh [build_dir] [out_dir] [results_md]
+#   bash experiments/agent_experiment.sh [build_dir] [out_dir] [results_md]
 #
 # Conditions (RTDIFF_EXP_CONDITIONS; each a synthetic file shared by every algorithm and seed):
 #   none            the real dataset only
@@ -42,7 +42,7 @@
 #                              file), for a run over other conditions, e.g. the isolating ones:
 #     RTDIFF_EXP_TABLE=isolation RTDIFF_EXP_ENVS=maze2d-umaze RTDIFF_EXP_ALGOS=iql \
 #     RTDIFF_EXP_CONDITIONS="none rtdiff rtdiff-envr rtdiff-share25 rtdiff-dism1" \
-#     bash bench/agent_experiment.sh build out/agent_experiment
+#     bash experiments/agent_experiment.sh build out/agent_experiment
 set -euo pipefail
 BUILD_DIR="${1:-build}"
 OUT="${2:-out/agent_experiment}"
@@ -234,7 +234,7 @@ names = {"none": "no augmentation", "transition": "transition-level (SynthER-sty
          "rtdiff-envr": "RTDiff, \`--rewards env\`", "rtdiff-share25": "RTDiff, synthetic share 0.25",
          "rtdiff-dism1": "RTDiff, dis_M 1.0"}
 state = "complete" if done == planned else f"PARTIAL: {done} of {planned} runs done"
-lines = [f"<!-- {marker}:begin (written by bench/agent_experiment.sh; edits here are replaced) -->",
+lines = [f"<!-- {marker}:begin (written by experiments/agent_experiment.sh; edits here are replaced) -->",
          "", f"### {title} (issue{'' if table else 's 6 and'} 11)", "",
          f"State: **{state}**. D4RL normalized score of the last evaluation ({budget['eval_episodes']} "
          "episodes), mean ± std over the seeds done (n); *last 3*: the mean of the last three "

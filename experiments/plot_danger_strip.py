@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """Draws forward vs reverse synthesized trajectories on the danger-strip task (docs/illustrative.md).
 
-Run by bench/illustrative_danger_strip.sh with Debian's /usr/bin/python3 (python3-matplotlib,
+Run by experiments/illustrative_danger_strip.sh with Debian's /usr/bin/python3 (python3-matplotlib,
 python3-h5py). One column per direction, one row per detector setting; each panel shows the arena
 (danger strip, goal, start region, the uncovered gap), the dataset's states, and a fixed random
 sample of synthesized trajectories drawn as arrows coloured by transition type (from

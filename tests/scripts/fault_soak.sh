@@ -3,7 +3,7 @@
 # workers, each round with one random fault injected mid-stream, and how many rounds ended with a
 # file bit-identical to local synthesis. Target: every round.
 #
-#   bash bench/fault_soak.sh [BUILD_DIR=build] [ROUNDS=100] [OUT_DIR=out/fault_soak]
+#   bash tests/scripts/fault_soak.sh [BUILD_DIR=build] [ROUNDS=100] [OUT_DIR=out/fault_soak]
 #
 # Faults (one per round, drawn with RTDIFF_SOAK_SEED, default 1):
 #   none                 no fault (the control)
@@ -19,7 +19,7 @@
 # lands 0.3–2.0 s into the round. Exit 0 when every round is bit-identical, 1 otherwise; the last
 # line is "fault soak: K/N rounds bit-identical". Logs: OUT_DIR/run/*.err.
 set -euo pipefail
-cd "$(dirname "$0")/.."
+cd "$(dirname "$0")/../.."
 
 BUILD="${1:-build}"
 ROUNDS="${2:-100}"

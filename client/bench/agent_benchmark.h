@@ -19,8 +19,8 @@
 // This is a measurement tool, not a test: nothing here asserts a speed.
 //
 // Thread-safety: one benchmark at a time per process (it sets the process's compute threads).
-#ifndef RTDIFF_BENCH_AGENT_BENCHMARK_H_
-#define RTDIFF_BENCH_AGENT_BENCHMARK_H_
+#ifndef RTDIFF_CLIENT_BENCH_AGENT_BENCHMARK_H_
+#define RTDIFF_CLIENT_BENCH_AGENT_BENCHMARK_H_
 
 #include <cstdint>
 #include <string>
@@ -60,4 +60,4 @@ struct AgentBenchResult {
 
 }  // namespace rtdiff
 
-#endif  // RTDIFF_BENCH_AGENT_BENCHMARK_H_
+#endif  // RTDIFF_CLIENT_BENCH_AGENT_BENCHMARK_H_

@@ -1,4 +1,4 @@
-#include "bench/agent_benchmark.h"
+#include "client/bench/agent_benchmark.h"
 
 #include <chrono>
 #include <functional>

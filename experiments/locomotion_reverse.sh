@@ -5,7 +5,7 @@
 # against MuJoCo: kept length, transition types (In2Out), one-step model error, step length
 # against the data's. Prints one table row per model.
 #
-#   bash bench/locomotion_reverse.sh BUILD DATA OUT [train_steps] [width] [depth]
+#   bash experiments/locomotion_reverse.sh BUILD DATA OUT [train_steps] [width] [depth]
 #
 # RTDIFF_REVERSE_TRANSITIONS (20000), RTDIFF_REVERSE_SAMPLING_STEPS (32), RTDIFF_REVERSE_HORIZON (32).
 set -euo pipefail

@@ -4,7 +4,7 @@
 # horizon, and prints the mean pairwise distance between the trajectories of one initial state
 # (`rtdiff analyze`'s diversity) with the fidelity numbers beside it.
 #
-#   bash bench/noise_control_diversity.sh [build_dir] MODEL_DIR DATA.hdf5 [transitions] [steps] [seed]
+#   bash experiments/noise_control_diversity.sh [build_dir] MODEL_DIR DATA.hdf5 [transitions] [steps] [seed]
 set -euo pipefail
 BUILD_DIR="${1:-build}"
 MODEL="${2:?model directory}"

@@ -6,7 +6,7 @@
 # real) against training minutes (OUT/budget_curve.png, copied to docs/images/ with --docs), and prints the
 # table. Every model uses the default window encoding; one training thread each, PARALLEL at once.
 #
-#   bash bench/budget_curve.sh [build_dir] [out_dir] [--docs]
+#   bash experiments/budget_curve.sh [build_dir] [out_dir] [--docs]
 #
 # RTDIFF_BUDGET_CONFIGS  entries WIDTHxDEPTH:STEPS (default below); RTDIFF_BUDGET_DATA_STEPS
 # (dataset rows, 1000000: the experiment's); RTDIFF_BUDGET_SAMPLING_STEPS (Heun steps, 128);

@@ -5,7 +5,7 @@
 # their transition types (In2Out, …) and danger-strip / gap entries, and draws the trajectories
 # side by side into docs/images/danger_strip.png.
 #
-#   bash bench/illustrative_danger_strip.sh [build_dir] [out_dir] [train_steps]
+#   bash experiments/illustrative_danger_strip.sh [build_dir] [out_dir] [train_steps]
 #
 # Environment overrides (defaults in brackets): RTDIFF_ILLUS_EPISODES [200], RTDIFF_ILLUS_HORIZON
 # [12], RTDIFF_ILLUS_WIDTH [256], RTDIFF_ILLUS_DEPTH [3], RTDIFF_ILLUS_TRANSITIONS [5000],

@@ -1,4 +1,4 @@
-#include "bench/sampler_benchmark.h"
+#include "client/bench/sampler_benchmark.h"
 
 #include <ATen/CPUGeneratorImpl.h>
 #include <ATen/Parallel.h>
