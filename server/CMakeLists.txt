@@ -5,7 +5,7 @@ rtdiff_cc_library(NAME rtdiff_server
   SRCS model_repository.cc job_scheduler.cc worker_registry.cc synthesis_request.cc
        synthesis_service.cc worker_gateway.cc metrics.cc access_policy.cc auth_tokens.cc
        coordinator.cc call_gate.cc
-  PUBLIC_DEPS rtdiff::data rtdiff::wire rtdiff::transport rtdiff::checkpoint_manifest rtdiff::proto gRPC::grpc++
+  PUBLIC_DEPS rtdiff::data rtdiff::job_contract rtdiff::wire rtdiff::transport rtdiff::checkpoint_manifest rtdiff::proto gRPC::grpc++
               absl::status
               absl::statusor absl::synchronization absl::time
   DEPS rtdiff::base rtdiff::env_spec rtdiff::synthesis_options rtdiff::metrics_http prometheus-cpp::core

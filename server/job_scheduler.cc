@@ -12,78 +12,12 @@
 #include "common/base/rng.h"
 #include "common/base/status_macros.h"
 #include "common/rpc/job_assignment.h"
+#include "common/rpc/job_messages.h"
 #include "common/rpc/wire_format.h"
+#include "common/synthesis/job_contract.h"
 
 namespace rtdiff::server {
 namespace {
-
-// Checks a complete result's trajectory records: they tile the batch in order (what Append()
-// relies on), and every field is what job `job_index` of `spec` can produce — its index and seed,
-// a state index below K, a noise index below n, a length within L, a cut distance that is -1 or
-// a finite d >= 0 — so nothing a worker made up reaches a client.
-absl::Status CheckTrajectories(const TransitionBatch& batch, const RequestSpec& spec,
-                               int64_t job_index) {
-  const uint64_t job_seed = MixSeed(spec.seed, static_cast<uint64_t>(job_index));
-  int64_t next = 0;
-  for (size_t i = 0; i < batch.trajectories.size(); ++i) {
-    const TrajectoryRecord& t = batch.trajectories[i];
-    if (t.first_transition != next || t.length < 0 || t.length > spec.max_trajectory_length) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("trajectory ", i, " starts at transition ", t.first_transition,
-                       " with length ", t.length, "; expected it to start at ", next,
-                       " with a length in [0, ", spec.max_trajectory_length, "]"));
-    }
-    if (t.job != job_index || t.job_seed != job_seed) {
-      return absl::InvalidArgumentError(absl::StrCat("trajectory ", i, " names job ", t.job,
-                                                     " seed ", t.job_seed, "; expected job ",
-                                                     job_index, " seed ", job_seed));
-    }
-    if (t.state_index < 0 || t.state_index >= spec.options.states_per_job() || t.noise_index < 0 ||
-        t.noise_index >= spec.options.noises_per_state()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("trajectory ", i, " has state_index ", t.state_index, " and noise_index ",
-                       t.noise_index, "; expected them below ", spec.options.states_per_job(),
-                       " and ", spec.options.noises_per_state()));
-    }
-    if (!std::isfinite(t.cut_distance) || (t.cut_distance != -1.0f && t.cut_distance < 0)) {
-      return absl::InvalidArgumentError(absl::StrCat("trajectory ", i, " has cut_distance ",
-                                                     t.cut_distance, "; expected -1 or d >= 0"));
-    }
-    next += t.length;
-  }
-  if (next != batch.size()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("trajectories cover ", next, " of ", batch.size(), " transitions"));
-  }
-  return absl::OkStatus();
-}
-
-// Rows [from, size) of a worker's result: finite values, 0/1 flags.
-absl::Status CheckValues(const TransitionBatch& batch, int64_t from) {
-  auto finite = [&](const FloatMatrix& m, const char* field) -> absl::Status {
-    for (int64_t i = from * m.cols; i < static_cast<int64_t>(m.data.size()); ++i) {
-      if (!std::isfinite(m.data[static_cast<size_t>(i)])) {
-        return absl::InvalidArgumentError(
-            absl::StrCat(field, " of transition ", i / m.cols, " is not finite"));
-      }
-    }
-    return absl::OkStatus();
-  };
-  RTDIFF_RETURN_IF_ERROR(finite(batch.observations, "observations"));
-  RTDIFF_RETURN_IF_ERROR(finite(batch.actions, "actions"));
-  RTDIFF_RETURN_IF_ERROR(finite(batch.next_observations, "next_observations"));
-  for (int64_t i = from; i < batch.size(); ++i) {
-    const size_t k = static_cast<size_t>(i);
-    if (!std::isfinite(batch.rewards[k])) {
-      return absl::InvalidArgumentError(absl::StrCat("reward of transition ", i, " is not finite"));
-    }
-    if (batch.terminals[k] > 1 || batch.timeouts[k] > 1) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("terminal/timeout flags of transition ", i, " are not 0 or 1"));
-    }
-  }
-  return absl::OkStatus();
-}
 
 // Bytes of one transition: 2·obs + action + reward floats and two flag bytes.
 int64_t RowBytes(int64_t obs_dim, int64_t action_dim) {
@@ -314,12 +248,7 @@ void JobScheduler::Advance(Request& r, Effects& fx) {
     if (r.delivered >= r.spec.num_transitions) {
       Complete(r, fx);
     } else if (r.barren_run >= options_.max_barren_jobs) {
-      Fail(r,
-           absl::FailedPreconditionError(absl::StrCat(
-               options_.max_barren_jobs,
-               " consecutive jobs produced no transition: every trajectory was cut at its first "
-               "step (is dis_m too small, or the model untrained?)")),
-           fx);
+      Fail(r, BarrenJobsError(r.barren_run), fx);
     }
   }
   PublishGauges();
@@ -353,14 +282,14 @@ void JobScheduler::Deliver(Request& r, Job& job, Effects& fx) {
   out.kind = RequestOutput::Kind::kBatch;
   out.job = job.index;
   out.stream_offset = r.delivered;
-  const int64_t remaining = r.spec.num_transitions - r.delivered;
+  const int64_t kept_rows = RowsKept(job.result.size(), r.delivered, r.spec.num_transitions);
   r.done_rows -= job.result.size();
-  if (job.result.size() < remaining) {
+  if (kept_rows == job.result.size()) {
     // Kept whole (Append would copy it unchanged: same rows, records from offset 0).
     out.batch = std::move(job.result);
   } else {
     out.batch = TransitionBatch::Empty(r.spec.obs_dim, r.spec.action_dim);
-    out.batch.Append(job.result, remaining);
+    out.batch.Append(job.result, kept_rows);
   }
   const int64_t kept = out.batch.size();
   r.delivered += kept;
@@ -674,21 +603,8 @@ void JobScheduler::OnResult(WorkerSession session, const v1::JobResultChunk& chu
 void JobScheduler::AcceptChunk(WorkerSession session, Request& r, Job& job,
                                const v1::JobResultChunk& chunk, Effects& fx) {
   job.progressed = options_.clock();
-  const int64_t rows_before = job.result.size();
-  absl::Status status =
-      chunk.has_batch() ? AppendWireBatch(chunk.batch(), 0, &job.result) : absl::OkStatus();
-  const int64_t max_records = r.spec.options.states_per_job() * r.spec.options.noises_per_state();
-  if (status.ok() && job.result.size() > r.spec.max_transitions_per_job()) {
-    status = absl::InvalidArgumentError(absl::StrCat("result has ", job.result.size(),
-                                                     " transitions, a job yields at most ",
-                                                     r.spec.max_transitions_per_job()));
-  } else if (status.ok() && static_cast<int64_t>(job.result.trajectories.size()) > max_records) {
-    status = absl::InvalidArgumentError(absl::StrCat("result has ", job.result.trajectories.size(),
-                                                     " trajectory records, a job has at most ",
-                                                     max_records));
-  }
-  if (status.ok()) status = CheckValues(job.result, rows_before);
-  if (status.ok() && chunk.last()) status = CheckTrajectories(job.result, r.spec, job.index);
+  const absl::Status status =
+      AppendJobResultChunk(chunk, r.spec.job_shape(), r.spec.seed, job.index, &job.result);
   if (!status.ok()) {
     EndAttempt(chunk.job_id());
     if (options_.metrics != nullptr) options_.metrics->JobEnded(JobOutcome::kFailed);

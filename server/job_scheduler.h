@@ -81,6 +81,7 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "common/data/transition_batch.h"
+#include "common/synthesis/job_contract.h"
 #include "common/synthesis/synthesis_options.h"
 #include "rtdiff/v1/worker.pb.h"
 #include "server/metrics.h"
@@ -126,10 +127,12 @@ struct RequestSpec {
   int64_t first_stream_offset = 0;
 
   int64_t states_per_job() const { return options.states_per_job(); }
-  // The most transitions one job can yield: K·n·L.
-  int64_t max_transitions_per_job() const {
-    return options.states_per_job() * options.noises_per_state() * max_trajectory_length;
+  // What one job may yield (common/synthesis/job_contract.h).
+  JobShape job_shape() const {
+    return {options.states_per_job(), options.noises_per_state(), max_trajectory_length};
   }
+  // The most transitions one job can yield: K·n·L.
+  int64_t max_transitions_per_job() const { return job_shape().max_transitions(); }
 };
 
 // What TakeOutput() has for a request.
@@ -152,7 +155,7 @@ struct JobSchedulerOptions {
   int64_t total_buffer_bytes = int64_t{512} << 20;   // all requests, see above (>= 1)
   int max_attempts = 3;                              // attempts per job before ABORTED (>= 1)
   int64_t max_active_requests = 64;                  // more at once: RESOURCE_EXHAUSTED (>= 1)
-  int64_t max_barren_jobs = 100;  // consecutive empty jobs before FAILED_PRECONDITION (>= 1)
+  int64_t max_barren_jobs = kMaxBarrenJobs;          // consecutive empty jobs before failing (>= 1)
   absl::Duration no_worker_timeout = absl::Seconds(10);  // see Tick()
   absl::Duration job_lease = absl::Seconds(60);          // see the top; > 0
   std::function<absl::Time()> clock = [] { return absl::Now(); };

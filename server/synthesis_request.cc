@@ -5,6 +5,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/env/env_reward.h"
 #include "common/rpc/wire_format.h"
+#include "common/synthesis/job_contract.h"
 #include "common/synthesis/synthesis_options.h"
 
 namespace rtdiff::server {

@@ -4,11 +4,11 @@
 # whose fixed 100 KiB thread stacks cannot hold LibTorch's static TLS: see
 # common/runtime/metrics_http_server.h.
 rtdiff_cc_library(NAME rtdiff_worker_lib
-  SRCS worker_metrics.cc job_runner.cc job_messages.cc checkpoint_cache.cc
+  SRCS worker_metrics.cc job_runner.cc checkpoint_cache.cc
        coordinator_session.cc health_server.cc worker.cc
   PUBLIC_DEPS rtdiff::synthesis rtdiff::proto rtdiff::wire rtdiff::transport gRPC::grpc++ absl::status absl::statusor
               absl::synchronization absl::flat_hash_map absl::flat_hash_set absl::time
-  DEPS rtdiff::base rtdiff::checkpoint rtdiff::metrics_http rtdiff::ood rtdiff::runtime rtdiff::synthesis_options prometheus-cpp::core gRPC::grpc++_reflection
+  DEPS rtdiff::base rtdiff::checkpoint rtdiff::job_contract rtdiff::metrics_http rtdiff::ood rtdiff::runtime rtdiff::synthesis_options prometheus-cpp::core gRPC::grpc++_reflection
        spdlog::spdlog absl::strings absl::str_format)
 
 rtdiff_cc_binary(NAME rtdiff-worker OUTPUT_NAME rtdiff-worker

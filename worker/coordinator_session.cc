@@ -10,9 +10,9 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
+#include "common/rpc/job_messages.h"
 #include "common/rpc/wire_format.h"
 #include "rtdiff/v1/worker.grpc.pb.h"
-#include "worker/job_messages.h"
 
 namespace rtdiff {
 

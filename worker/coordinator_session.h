@@ -6,7 +6,7 @@
 // Registered.heartbeat_interval_ms with the busy slot count and every held job's progress
 // (JobRunner::JobsProgress, for the coordinator's job leases), hand JobAssignments to the
 // JobRunner, pass CancelJob on to it, and stream each job's outcome back (JobResultChunks with
-// `last` on the final one, or one JobFailure; see worker/job_messages.h). A job cancelled by
+// `last` on the final one, or one JobFailure; see common/rpc/job_messages.h). A job cancelled by
 // CancelJob is answered with JobFailure{CANCELLED, retryable = false}, unless it had already
 // completed, in which case its result was sent. Writes go out one at a time from one writer
 // thread; reads run on the thread calling Run(); sampling runs on the JobRunner's pool.

@@ -8,6 +8,7 @@
 #include <exception>
 
 #include "absl/strings/str_cat.h"
+#include "common/synthesis/job_contract.h"
 #include "common/synthesis/synthesis_options.h"
 
 namespace rtdiff {
@@ -234,10 +235,10 @@ JobOutcome JobRunner::Execute(Job& job) {
         std::vector<uint8_t> terminal;
         absl::Status selected = SelectJobStates(spec, &states, &terminal);
         if (selected.ok()) {
-          outcome.batch = (*synthesizer)
-                              ->RunJobFromStates(
-                                  Synthesizer::JobSeed(spec.request_seed, spec.job_index),
-                                  spec.job_index, states, terminal, &job.cancel, &job.steps_done);
+          outcome.batch =
+              (*synthesizer)
+                  ->RunJobFromStates(JobSeed(spec.request_seed, spec.job_index), spec.job_index,
+                                     states, terminal, &job.cancel, &job.steps_done);
         } else {
           outcome.batch = selected;
         }

@@ -32,16 +32,11 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "common/rpc/job_assignment.h"
+#include "common/synthesis/job_contract.h"
 #include "common/synthesis/synthesizer.h"
 #include "worker/worker_metrics.h"
 
 namespace rtdiff {
-
-struct JobOutcome {
-  absl::StatusOr<TransitionBatch> batch;  // CANCELLED when the job was cancelled
-  int64_t sampler_steps = 0;              // Heun steps the job ran (0 unless it succeeded)
-  double seconds = 0;  // sampling wall time (excludes queueing and checkpoint loading)
-};
 
 // The synthesizer for a job: the checkpoint `spec.checkpoint_digest` with `spec.options`,
 // fetched and loaded as needed (CheckpointCache::GetSynthesizer). Called on pool threads.

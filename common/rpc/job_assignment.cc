@@ -4,6 +4,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/rpc/wire_format.h"
+#include "common/synthesis/job_contract.h"
 
 namespace rtdiff {
 

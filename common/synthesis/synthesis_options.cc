@@ -103,18 +103,4 @@ absl::Status OodDetectorMissingError(const std::string& subject) {
                    "is on: retrain with a detector, or turn `ood_truncation` off"));
 }
 
-absl::StatusOr<int64_t> JobInitialStateRow(int64_t job_index, int64_t states_per_job, int64_t i,
-                                           int64_t rows) {
-  if (job_index < 0 || i < 0 || states_per_job < 1 || rows < 1) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "initial state row: needs job_index >= 0, i >= 0, states_per_job >= 1 and rows >= 1, got ",
-        job_index, ", ", i, ", ", states_per_job, ", ", rows));
-  }
-  // Below 2^63 · 2^63 + 2^63 < 2^127: the 128-bit product and sum cannot wrap.
-  using u128 = unsigned __int128;
-  const u128 position =
-      static_cast<u128>(job_index) * static_cast<u128>(states_per_job) + static_cast<u128>(i);
-  return static_cast<int64_t>(position % static_cast<u128>(rows));
-}
-
 }  // namespace rtdiff

@@ -152,18 +152,6 @@ std::string SynthesisOptionsKey(const SynthesisOptions& options);
 // for OOD truncation. The one message every layer returns, naming the file and the option.
 [[nodiscard]] absl::Status OodDetectorMissingError(const std::string& subject);
 
-// Every job index of a request is in [0, kMaxJobIndex): a request of at most 2^36 transitions
-// with at most a hundred consecutive empty jobs needs fewer than 2^43, so the bound only refuses
-// indices that arrive from the wire (a resume point) or that no request could reach.
-inline constexpr int64_t kMaxJobIndex = int64_t{1} << 48;
-
-// With explicit initial states (`rows` of them), job j's i-th state is row (j·K + i) mod rows,
-// K = states_per_job: the coordinator slices a job's states with it, the worker takes them.
-// Exact (no overflow) for every 0 ≤ j < 2^63, 0 ≤ i, K ≥ 1, rows ≥ 1; INVALID_ARGUMENT naming the
-// argument for a negative j or i, or K or rows below 1 (never a row outside [0, rows)).
-[[nodiscard]] absl::StatusOr<int64_t> JobInitialStateRow(int64_t job_index, int64_t states_per_job,
-                                                         int64_t i, int64_t rows);
-
 }  // namespace rtdiff
 
 #endif  // RTDIFF_COMMON_SYNTHESIS_SYNTHESIS_OPTIONS_H_

@@ -9,11 +9,10 @@
 #include "common/base/status_macros.h"
 #include "common/diffusion/noise_control.h"
 #include "common/ood/length_control.h"
+#include "common/synthesis/job_contract.h"
 
 namespace rtdiff {
 namespace {
-
-constexpr int64_t kMaxBarrenJobs = 100;
 
 // Row r of `batch`; the timeout marks the last transition of a trajectory that does not end in a
 // terminal state.
@@ -62,10 +61,6 @@ absl::StatusOr<std::unique_ptr<Synthesizer>> Synthesizer::Create(
       std::move(model), std::move(detector), std::move(pool), options, std::move(env_reward)));
 }
 
-uint64_t Synthesizer::JobSeed(uint64_t request_seed, int64_t job_index) {
-  return MixSeed(request_seed, static_cast<uint64_t>(job_index));
-}
-
 absl::StatusOr<TransitionBatch> Synthesizer::RunJob(uint64_t request_seed, int64_t job_index,
                                                     const std::atomic<bool>* cancel,
                                                     std::atomic<int64_t>* steps_done) const {
@@ -75,9 +70,9 @@ absl::StatusOr<TransitionBatch> Synthesizer::RunJob(uint64_t request_seed, int64
   FloatMatrix states(k, ds);
   std::vector<uint8_t> terminal(static_cast<size_t>(k), 0);
   if (pool_ != nullptr && pool_->states.rows > 0) {
-    Rng rng(MixSeed(job_seed, 3));
+    const std::vector<int64_t> rows = PoolStateRows(job_seed, k, pool_->states.rows);
     for (int64_t i = 0; i < k; ++i) {
-      const int64_t row = static_cast<int64_t>(rng.UniformInt(pool_->states.rows));
+      const int64_t row = rows[static_cast<size_t>(i)];
       std::memcpy(states.row(i), pool_->states.row(row), sizeof(float) * ds);
       terminal[i] = pool_->terminal.empty() ? 0 : pool_->terminal[row];
     }
@@ -227,13 +222,8 @@ absl::StatusOr<TransitionBatch> Synthesizer::Synthesize(
   for (int64_t job = 0; out.size() < num_transitions; ++job) {
     RTDIFF_ASSIGN_OR_RETURN(TransitionBatch batch, RunJob(request_seed, job, cancel));
     barren = batch.size() == 0 ? barren + 1 : 0;
-    if (barren >= kMaxBarrenJobs) {
-      return absl::FailedPreconditionError(
-          absl::StrCat(kMaxBarrenJobs,
-                       " consecutive jobs produced no transition: every trajectory was cut at "
-                       "its first step (is dis_m too small, or the model untrained?)"));
-    }
-    out.Append(batch, num_transitions - out.size());
+    if (barren >= kMaxBarrenJobs) return BarrenJobsError(barren);
+    out.Append(batch, RowsKept(batch.size(), out.size(), num_transitions));
     if (progress) progress(out.size(), num_transitions);
   }
   return out;

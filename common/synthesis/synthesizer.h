@@ -1,8 +1,9 @@
 // Synthesizer: RTDiff's generation job (docs/algorithm.md §2, §5, §6) — the unit of work the
 // service distributes.
 //
-// A job j of a request with seed S has job seed MixSeed(S, j). It draws K initial states from the
-// checkpoint's state pool (or takes them explicitly), gives each n initial noises (spread apart by
+// A job j of a request with seed S has job seed JobSeed(S, j). It draws K initial states from
+// the checkpoint's state pool (or takes them explicitly; both as common/synthesis/job_contract.h
+// says, the contract the service splits requests by), gives each n initial noises (spread apart by
 // noise control), samples K·n windows, cuts each where it leaves the data (OOD length control)
 // and maps it to transitions, denormalised:
 //   reverse     (s_{-i}, a_{-i}, r_{-i}, s_{-i+1}) for i = l..1, in time order (the last one ends
@@ -15,7 +16,7 @@
 //
 // A job's output depends only on (model, pool, detector, job seed, options) on a given thread
 // configuration. Synthesize(N) runs jobs 0, 1, 2, … in order and cuts the last one so exactly N
-// transitions come out.
+// transitions come out (RowsKept), failing after kMaxBarrenJobs empty jobs in a row.
 //
 // Thread-safety: immutable after Create; RunJob/Synthesize are const and may run concurrently.
 #ifndef RTDIFF_COMMON_SYNTHESIS_SYNTHESIZER_H_
@@ -49,7 +50,6 @@ class Synthesizer {
       std::shared_ptr<const DiffusionModel> model, std::shared_ptr<const OodDetector> detector,
       std::shared_ptr<const StatePool> pool, const SynthesisOptions& options);
 
-  static uint64_t JobSeed(uint64_t request_seed, int64_t job_index);
   const SynthesisOptions& options() const { return options_; }
   const std::string& env_name() const { return model_->spec().env_name; }
   const DiffusionModel& model() const { return *model_; }

@@ -14,6 +14,7 @@
 
 #include "absl/synchronization/mutex.h"
 #include "common/rpc/job_assignment.h"
+#include "common/synthesis/job_contract.h"
 #include "rtdiff/v1/synthesis.pb.h"
 #include "rtdiff/v1/worker.pb.h"
 #include "server/job_scheduler.h"

@@ -7,6 +7,8 @@
 #include <limits>
 #include <vector>
 
+#include "common/synthesis/job_contract.h"
+
 namespace rtdiff::server {
 namespace {
 

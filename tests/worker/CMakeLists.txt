@@ -4,7 +4,6 @@ rtdiff_cc_library(NAME rtdiff_worker_test_support
   PUBLIC_DEPS rtdiff::proto rtdiff::checkpoint gRPC::grpc++ absl::statusor absl::synchronization
               absl::flat_hash_map absl::time)
 
-rtdiff_cc_test(NAME job_messages_test SRCS job_messages_test.cc DEPS rtdiff::worker_lib LABELS fast)
 rtdiff_cc_test(NAME worker_metrics_test SRCS worker_metrics_test.cc DEPS rtdiff::worker_lib LABELS fast)
 rtdiff_cc_test(NAME job_runner_test SRCS job_runner_test.cc
   DEPS rtdiff::scratch_dir rtdiff::worker_lib rtdiff::worker_test_support rtdiff::checkpoint_fixture LABELS fast)

@@ -10,6 +10,7 @@
 #include <optional>
 #include <thread>
 
+#include "common/synthesis/job_contract.h"
 #include "tests/support/checkpoint_fixture.h"
 #include "tests/support/scratch_dir.h"
 #include "tests/worker/fake_coordinator.h"
@@ -162,8 +163,8 @@ TEST_F(JobRunnerTest, ExplicitStatesRunTheJobsSliceWithTheJobSeed) {
   for (int i = 0; i < 3; ++i) {
     std::copy_n(spec.initial_states.row(rows[i]), 4, states.row(i));
   }
-  auto expected = MakeSynth(options_)->RunJobFromStates(Synthesizer::JobSeed(7, 3), 3, states,
-                                                        {1, 0, 1}, nullptr);
+  auto expected =
+      MakeSynth(options_)->RunJobFromStates(JobSeed(7, 3), 3, states, {1, 0, 1}, nullptr);
   ASSERT_TRUE(expected.ok()) << expected.status();
   ExpectSameBatch(*outcome->batch, *expected);
 }

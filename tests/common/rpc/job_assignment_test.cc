@@ -4,6 +4,8 @@
 
 #include <limits>
 
+#include "common/synthesis/job_contract.h"
+
 namespace rtdiff {
 namespace {
 

@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "common/base/rng.h"
+#include "common/synthesis/job_contract.h"
 
 namespace rtdiff {
 namespace {
@@ -95,7 +96,7 @@ TEST_F(SynthesizerTest, JobAloneEqualsTheSameJobInsideARequest) {
     ASSERT_EQ(run->rewards[offset + t], job1->rewards[t]);
   }
   EXPECT_EQ(run->trajectories[6].job, 1);
-  EXPECT_EQ(run->trajectories[6].job_seed, Synthesizer::JobSeed(11, 1));
+  EXPECT_EQ(run->trajectories[6].job_seed, JobSeed(11, 1));
   // Another request seed gives other data.
   auto other = synth->RunJob(12, 1, nullptr);
   ASSERT_TRUE(other.ok());

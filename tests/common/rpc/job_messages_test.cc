@@ -1,8 +1,14 @@
-#include "worker/job_messages.h"
+#include "common/rpc/job_messages.h"
 
 #include <gtest/gtest.h>
 
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "common/rpc/job_assignment.h"
 #include "common/rpc/wire_format.h"
+#include "common/synthesis/job_contract.h"
 
 namespace rtdiff {
 namespace {
@@ -50,6 +56,41 @@ TEST(JobMessagesTest, LargeResultIsSplitIntoChunksWithLastOnTheFinalOne) {
   EXPECT_EQ(messages.back().result().seconds(), 1.5);
   EXPECT_EQ(reassembled.observations.data, outcome.batch->observations.data);
   EXPECT_EQ(reassembled.trajectories.size(), outcome.batch->trajectories.size());
+}
+
+// The coordinator's side of the same messages: the chunks reassemble into the job's batch when
+// they fit the job's shape, and what the job cannot hold is refused, naming it.
+TEST(JobMessagesTest, TheCoordinatorReassemblesChunksAndRefusesWhatTheJobCannotHold) {
+  const int64_t trajectories = MaxRowsPerMessage(3, 2) / 2;  // two chunks or more
+  TransitionBatch batch = MakeBatch(trajectories);
+  for (TrajectoryRecord& t : batch.trajectories) t.job_seed = JobSeed(5, 7);
+  JobOutcome outcome;
+  outcome.batch = batch;
+  const std::vector<v1::WorkerMessage> messages = JobOutcomeMessages("r/7/0", outcome);
+  ASSERT_GE(messages.size(), 2u);
+  const JobShape shape{trajectories, 1, 4};
+  auto reassemble = [&](const JobShape& s, int64_t job_index) {
+    TransitionBatch got;
+    for (const v1::WorkerMessage& m : messages) {
+      if (absl::Status st = AppendJobResultChunk(m.result(), s, 5, job_index, &got); !st.ok()) {
+        return absl::StatusOr<TransitionBatch>(st);
+      }
+    }
+    return absl::StatusOr<TransitionBatch>(got);
+  };
+  absl::StatusOr<TransitionBatch> got = reassemble(shape, 7);
+  ASSERT_TRUE(got.ok()) << got.status();
+  EXPECT_EQ(got->observations.data, batch.observations.data);
+  EXPECT_EQ(got->trajectories.size(), batch.trajectories.size());
+
+  EXPECT_NE(reassemble(JobShape{trajectories - 1, 1, 4}, 7).status().message().find("at most"),
+            std::string::npos);
+  EXPECT_NE(reassemble(shape, 8).status().message().find("expected job 8"), std::string::npos);
+  v1::JobResultChunk poisoned = messages[0].result();
+  poisoned.mutable_batch()->set_observations(0, std::numeric_limits<float>::quiet_NaN());
+  TransitionBatch part;
+  EXPECT_EQ(AppendJobResultChunk(poisoned, shape, 5, 7, &part).message(),
+            "observations of transition 0 is not finite");
 }
 
 TEST(JobMessagesTest, EmptyResultIsOneLastChunk) {

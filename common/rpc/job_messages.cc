@@ -1,4 +1,4 @@
-#include "worker/job_messages.h"
+#include "common/rpc/job_messages.h"
 
 #include "absl/strings/str_cat.h"
 #include "common/rpc/wire_format.h"
@@ -31,6 +31,19 @@ std::vector<v1::WorkerMessage> JobOutcomeMessages(const std::string& job_id,
     }
   }
   return messages;
+}
+
+absl::Status AppendJobResultChunk(const v1::JobResultChunk& chunk, const JobShape& shape,
+                                  uint64_t request_seed, int64_t job_index,
+                                  TransitionBatch* result) {
+  const int64_t rows_before = result->size();
+  if (chunk.has_batch()) {
+    if (absl::Status s = AppendWireBatch(chunk.batch(), 0, result); !s.ok()) return s;
+  }
+  if (absl::Status s = CheckJobResultBounds(*result, shape); !s.ok()) return s;
+  if (absl::Status s = CheckJobResultValues(*result, rows_before); !s.ok()) return s;
+  if (!chunk.last()) return absl::OkStatus();
+  return CheckJobTrajectories(*result, shape, request_seed, job_index);
 }
 
 bool IsRetryable(absl::StatusCode code) {
