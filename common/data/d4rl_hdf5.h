@@ -31,6 +31,13 @@
 
 namespace rtdiff {
 
+// The root attributes rtdiff writes and reads besides the arrays (D4RL's files carry none of
+// them; h5py reads them as file.attrs[...]).
+inline constexpr char kD4rlEnvNameAttribute[] = "env_name";                         // string
+inline constexpr char kD4rlLevelAttribute[] = "level";                              // string
+inline constexpr char kD4rlBehaviorReturnAttribute[] = "behavior_return";           // double
+inline constexpr char kD4rlBehaviorScoreAttribute[] = "behavior_normalized_score";  // double
+
 // What a read may allocate by default: 8 GiB, ~8x the largest D4RL locomotion/maze file.
 inline constexpr int64_t kDefaultHdf5ReadBudgetBytes = int64_t{8} << 30;
 
