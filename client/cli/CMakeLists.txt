@@ -1,7 +1,7 @@
 # The `rtdiff` command line: every subcommand, the flags named at this edge only.
 rtdiff_cc_library(NAME rtdiff_cli
   SRCS cli_support.cc dataset_commands.cc env_commands.cc train_command.cc model_commands.cc
-       bench_commands.cc synthesize_command.cc illustrate_command.cc analyze_command.cc
+       bench_commands.cc bench_service_command.cc synthesize_command.cc illustrate_command.cc analyze_command.cc
        python_plot.cc agent_commands.cc minari_output.cc synthesis_flags.cc
   PUBLIC_DEPS CLI11::CLI11 absl::status
   DEPS rtdiff::base rtdiff::env_spec rtdiff::model rtdiff::synthesis_options rtdiff::wire rtdiff::hdf5 rtdiff::npz rtdiff::dataset_files rtdiff::env rtdiff::diffusion rtdiff::checkpoint rtdiff::runtime rtdiff::bench
