@@ -6,7 +6,7 @@ rtdiff_cc_library(NAME rtdiff_bench
   DEPS rtdiff::base rtdiff::diffusion rtdiff::runtime absl::strings)
 
 rtdiff_cc_library(NAME rtdiff_service_bench
-  SRCS service_benchmark.cc
+  SRCS service_benchmark.cc bench_cluster.cc
   PUBLIC_DEPS absl::statusor
   DEPS rtdiff::base rtdiff::client rtdiff::synthesis rtdiff::checkpoint rtdiff::runtime absl::strings
        nlohmann_json::nlohmann_json)

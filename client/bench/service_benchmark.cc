@@ -1,10 +1,7 @@
 #include "client/bench/service_benchmark.h"
 
-#include <arpa/inet.h>
-#include <netinet/in.h>
 #include <signal.h>
 #include <sys/resource.h>
-#include <sys/socket.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -14,15 +11,14 @@
 #include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
-#include <regex>
 #include <string>
 #include <thread>
 #include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "client/bench/bench_cluster.h"
 #include "client/lib/synthesis_client.h"
-#include "common/base/rng.h"
 #include "common/base/status_macros.h"
 #include "common/checkpoint/checkpoint.h"
 #include "common/runtime/child_process.h"
@@ -46,139 +42,6 @@ std::string OwnDirectory() {
   const fs::path self = fs::read_symlink("/proc/self/exe", error);
   return error ? std::string(".") : self.parent_path().string();
 }
-
-// An untrained reverse-direction Maze2D-shaped checkpoint (obs 4, action 2, horizon 32) at `dir`.
-// time_dim 0 = DefaultTimeDim.
-absl::Status WriteUntrainedCheckpoint(const std::string& dir, int64_t width, int64_t depth,
-                                      int64_t time_dim, uint64_t seed) {
-  ModelSpec spec;
-  spec.env_name = "maze2d-umaze";
-  spec.layout = {Direction::kReverse, 4, 2, 32};
-  spec.net.width = width;
-  spec.net.depth = depth;
-  spec.net.time_dim = time_dim > 0 ? time_dim : DefaultTimeDim(spec.layout);
-  NormalizerStats stats;
-  stats.obs_mean = {2.0f, 2.0f, 0.0f, 0.0f};
-  stats.obs_std = {1.0f, 1.0f, 2.0f, 2.0f};
-  stats.action_mean = {0.0f, 0.0f};
-  stats.action_std = {0.7f, 0.7f};
-  stats.delta_mean = {0.0f, 0.0f, 0.0f, 0.0f};
-  stats.delta_std = {0.03f, 0.03f, 0.2f, 0.2f};
-  stats.reward_std = 0.3f;
-  RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<DiffusionModel> model,
-                          DiffusionModel::Create(spec, stats, seed));
-  StatePool pool;
-  pool.states = FloatMatrix(1024, 4);
-  Rng rng(seed + 1);
-  for (float& v : pool.states.data) v = static_cast<float>(rng.Normal());
-  pool.terminal.assign(1024, 0);
-  return SaveCheckpoint(dir, *model, TrainSummary{}, pool, /*overwrite=*/false);
-}
-
-// A coordinator and its workers on loopback, stopped with SIGTERM when destroyed.
-class Cluster {
- public:
-  static absl::StatusOr<std::unique_ptr<Cluster>> Start(
-      const std::string& bin_dir, const std::string& repo, const std::string& work_dir, int workers,
-      int threads, const std::vector<std::string>& flags = {}) {
-    const std::string coordinator_bin = bin_dir + "/rtdiff-coordinator";
-    const std::string worker_bin = bin_dir + "/rtdiff-worker";
-    for (const std::string& bin : {coordinator_bin, worker_bin}) {
-      if (::access(bin.c_str(), X_OK) != 0) {
-        return absl::FailedPreconditionError(absl::StrCat(bin, ": not found or not executable"));
-      }
-    }
-    auto cluster = std::unique_ptr<Cluster>(new Cluster());
-    std::vector<std::string> args{"--listen", "127.0.0.1:0", "--model-repo", repo};
-    args.insert(args.end(), flags.begin(), flags.end());
-    cluster->coordinator_ =
-        std::make_unique<ChildProcess>(coordinator_bin, args, work_dir + "/coordinator.log");
-    const std::string line =
-        cluster->coordinator_->ReadLineStartingWith("rtdiff-coordinator listening on", seconds(60));
-    std::smatch m;
-    if (!std::regex_search(line, m, std::regex(R"((127\.0\.0\.1:\d+))"))) {
-      return absl::FailedPreconditionError(
-          absl::StrCat("rtdiff-coordinator did not come up: ", cluster->coordinator_->Stderr()));
-    }
-    cluster->target_ = m[1].str();
-    for (int i = 0; i < workers; ++i) {
-      auto& w = cluster->workers_.emplace_back(std::make_unique<ChildProcess>(
-          worker_bin,
-          std::vector<std::string>{"--coordinator", cluster->target_, "--threads",
-                                   std::to_string(threads), "--slots", "1", "--cache-dir",
-                                   absl::StrCat(work_dir, "/cache-", i), "--worker-id",
-                                   absl::StrCat("bench-", i), "--metrics-listen", "127.0.0.1:0"},
-          absl::StrCat(work_dir, "/worker-", i, ".log")));
-      const std::string metrics = w->ReadLineStartingWith("metrics on", seconds(60));
-      const size_t colon = metrics.rfind(':');
-      if (colon == std::string::npos ||
-          w->ReadLineStartingWith("rtdiff-worker", seconds(60)).find("registered") ==
-              std::string::npos) {
-        return absl::FailedPreconditionError(
-            absl::StrCat("rtdiff-worker ", i, " did not register: ", w->Stderr()));
-      }
-      cluster->worker_metrics_ports_.push_back(std::atoi(metrics.c_str() + colon + 1));
-    }
-    return cluster;
-  }
-
-  ~Cluster() {
-    for (auto& w : workers_) w->Signal(SIGTERM);
-    for (auto& w : workers_) w->Wait(seconds(10));
-    if (coordinator_ != nullptr) {
-      coordinator_->Signal(SIGTERM);
-      coordinator_->Wait(seconds(10));
-    }
-  }
-
-  const std::string& target() const { return target_; }
-  double CoordinatorCpuSeconds() const { return coordinator_->CpuSeconds(); }
-  int64_t CoordinatorResidentBytes() const { return coordinator_->ResidentBytes(); }
-  double WorkersCpuSeconds() const {
-    double total = 0;
-    for (const auto& w : workers_) total += w->CpuSeconds();
-    return total;
-  }
-  // Each worker's rtdiff_worker_job_duration_seconds_sum (seconds spent sampling), from its
-  // /metrics; -1 for a worker that does not answer.
-  std::vector<double> WorkersSamplingSeconds() const {
-    std::vector<double> out;
-    for (int port : worker_metrics_ports_) {
-      const std::string text = HttpGetLocal(port, "/metrics");
-      const std::string key = "\nrtdiff_worker_job_duration_seconds_sum ";
-      const size_t at = text.find(key);
-      out.push_back(at == std::string::npos ? -1 : std::atof(text.c_str() + at + key.size()));
-    }
-    return out;
-  }
-
- private:
-  Cluster() = default;
-  // The body of GET `path` from 127.0.0.1:`port` ("" on any error).
-  static std::string HttpGetLocal(int port, const std::string& path) {
-    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-    if (fd < 0) return "";
-    sockaddr_in address{};
-    address.sin_family = AF_INET;
-    address.sin_port = htons(static_cast<uint16_t>(port));
-    address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    std::string response;
-    const std::string request = absl::StrCat("GET ", path, " HTTP/1.0\r\n\r\n");
-    if (::connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)) == 0 &&
-        ::write(fd, request.data(), request.size()) == static_cast<ssize_t>(request.size())) {
-      char buffer[4096];
-      for (ssize_t n; (n = ::read(fd, buffer, sizeof(buffer))) > 0;) response.append(buffer, n);
-    }
-    ::close(fd);
-    const size_t body = response.find("\r\n\r\n");
-    return body == std::string::npos ? "" : response.substr(body + 4);
-  }
-
-  std::unique_ptr<ChildProcess> coordinator_;
-  std::vector<std::unique_ptr<ChildProcess>> workers_;
-  std::vector<int> worker_metrics_ports_;
-  std::string target_;
-};
 
 double ProcessCpuSeconds() {
   rusage usage{};
@@ -296,8 +159,8 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
   // sees them. The in-process and service runs alternate, `repeats` times; the best of each is
   // kept (this machine is shared: the fastest run is the least disturbed one).
   RTDIFF_ASSIGN_OR_RETURN(
-      std::unique_ptr<Cluster> cluster,
-      Cluster::Start(o.bin_dir, scratch.path + "/repo", scratch.path, o.workers, o.threads));
+      std::unique_ptr<BenchCluster> cluster,
+      BenchCluster::Start(o.bin_dir, scratch.path + "/repo", scratch.path, o.workers, o.threads));
   RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<SynthesisClient> client,
                           SynthesisClient::Create(cluster->target()));
   RemoteSynthesisRequest request;
@@ -382,8 +245,8 @@ absl::StatusOr<ServiceBenchResult> RunServiceBenchmark(const ServiceBenchOptions
   cluster.reset();
   const std::string stream_dir = scratch.path + "/stream-cluster";
   fs::create_directories(stream_dir);
-  RTDIFF_ASSIGN_OR_RETURN(cluster, Cluster::Start(o.bin_dir, scratch.path + "/repo", stream_dir,
-                                                  o.workers, /*threads=*/1));
+  RTDIFF_ASSIGN_OR_RETURN(cluster, BenchCluster::Start(o.bin_dir, scratch.path + "/repo",
+                                                       stream_dir, o.workers, /*threads=*/1));
   RTDIFF_ASSIGN_OR_RETURN(client, SynthesisClient::Create(cluster->target()));
   RemoteSynthesisRequest stream;
   stream.model = "stream";
@@ -478,8 +341,8 @@ absl::StatusOr<std::vector<ServiceScalePoint>> RunServiceScaleBenchmark(
   for (int k : o.workers) {
     const std::string dir = absl::StrCat(scratch.path, "/k", k);
     fs::create_directories(dir);
-    RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<Cluster> cluster,
-                            Cluster::Start(o.bin_dir, scratch.path + "/repo", dir, k, 1));
+    RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<BenchCluster> cluster,
+                            BenchCluster::Start(o.bin_dir, scratch.path + "/repo", dir, k, 1));
     RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<SynthesisClient> client,
                             SynthesisClient::Create(cluster->target()));
     // Warm: every worker fetches and loads the checkpoint (2 jobs per worker).
@@ -546,9 +409,9 @@ absl::StatusOr<std::vector<ServiceLoadPoint>> RunServiceLoadBenchmark(
   fs::create_directories(scratch.path + "/repo");
   RTDIFF_RETURN_IF_ERROR(
       WriteUntrainedCheckpoint(scratch.path + "/repo/stream/1", 16, 0, 16, o.seed));
-  RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<Cluster> cluster,
-                          Cluster::Start(o.bin_dir, scratch.path + "/repo", scratch.path, o.workers,
-                                         1, o.coordinator_flags));
+  RTDIFF_ASSIGN_OR_RETURN(std::unique_ptr<BenchCluster> cluster,
+                          BenchCluster::Start(o.bin_dir, scratch.path + "/repo", scratch.path,
+                                              o.workers, 1, o.coordinator_flags));
   SynthesisOptions job;
   job.sampling_steps = 1;
   job.ood_truncation = false;
