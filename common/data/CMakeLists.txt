@@ -7,7 +7,7 @@ rtdiff_cc_library(NAME rtdiff_data
 
 rtdiff_cc_library(NAME rtdiff_hdf5
   SRCS hdf5_support.cc d4rl_hdf5.cc d4rl_hdf5_writer.cc minari_dataset.cc
-       minari_dataset_writer.cc synthetic_file.cc
+       minari_dataset_writer.cc minari_metadata.cc synthetic_file.cc
   PUBLIC_DEPS rtdiff::data
   DEPS rtdiff::base hdf5::hdf5_cpp hdf5::hdf5)
 
