@@ -64,13 +64,12 @@ int Fail(int code, const std::string& message) {
   return code;
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
-  rtdiff::server::CoordinatorOptions options;
-  int64_t drain_seconds = 20;
-  std::string log_level = "info";
-  CLI::App app{"rtdiff-coordinator: RTDiff synthesis service (coordinator)"};
+// Every flag of rtdiff-coordinator, into `options` and the two settings main keeps.
+void AddFlags(CLI::App& app, rtdiff::server::CoordinatorOptions* options_out,
+              int64_t* drain_seconds_out, std::string* log_level_out) {
+  rtdiff::server::CoordinatorOptions& options = *options_out;
+  int64_t& drain_seconds = *drain_seconds_out;
+  std::string& log_level = *log_level_out;
   app.add_option("--listen", options.listen, "gRPC address HOST:PORT (port 0: any free port)")
       ->required();
   app.add_option("--model-repo", options.model_repo,
@@ -137,6 +136,14 @@ int main(int argc, char** argv) {
   app.add_option("--log-level", log_level, "trace, debug, info, warn or error")
       ->capture_default_str()
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error"}));
+}
+
+// Parses and checks the flags; returns -1 to go on, else the exit code.
+int ParseFlags(int argc, char** argv, rtdiff::server::CoordinatorOptions* options_out,
+               int64_t* drain_seconds_out, std::string* log_level_out) {
+  rtdiff::server::CoordinatorOptions& options = *options_out;
+  CLI::App app{"rtdiff-coordinator: RTDiff synthesis service (coordinator)"};
+  AddFlags(app, options_out, drain_seconds_out, log_level_out);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -156,7 +163,68 @@ int main(int argc, char** argv) {
       !s.ok()) {
     return Fail(kExitUsage, std::string(s.message()));
   }
+  return -1;
+}
 
+// The lines scripts and tests wait for: the bound ports, and what is not protected.
+void PrintListening(const rtdiff::server::Coordinator& coordinator,
+                    const rtdiff::server::CoordinatorOptions& options) {
+  const std::string host = rtdiff::ParseHostPort(options.listen, "--listen")->host;
+  std::printf("rtdiff-coordinator listening on %s:%d\n", host.c_str(), coordinator.port());
+  if (!options.metrics_listen.empty()) {
+    const std::string metrics_host =
+        rtdiff::ParseHostPort(options.metrics_listen, "--metrics-listen")->host;
+    std::printf("metrics on %s:%d\n", metrics_host.c_str(), coordinator.metrics_port());
+  }
+  if (!options.health_listen.empty()) {
+    const std::string health_host =
+        rtdiff::ParseHostPort(options.health_listen, "--health-listen")->host;
+    std::printf("health on %s:%d\n", health_host.c_str(), coordinator.health_port());
+  }
+  if (options.auth_tokens.empty()) {
+    std::printf("no --auth-tokens: any client that reaches the port may synthesize\n");
+  }
+  if (!options.transport.tls()) {
+    std::printf("plaintext gRPC%s: no TLS, no worker identities\n",
+                options.transport.insecure ? " (--insecure)" : " on loopback");
+  }
+  std::fflush(stdout);
+}
+
+// Until SIGINT or SIGTERM (blocked in every thread, taken here): SIGTERM drains for up to
+// `drain_seconds`, a second signal ends the drain.
+void WaitForStop(rtdiff::server::Coordinator& coordinator, const sigset_t& signals,
+                 int64_t drain_seconds) {
+  int signal_number = 0;
+  sigwait(&signals, &signal_number);
+  spdlog::info("received {}", signal_number == SIGINT ? "SIGINT" : "SIGTERM");
+  if (signal_number == SIGTERM && drain_seconds > 0) {
+    // Let running requests finish; a second signal ends the wait.
+    std::atomic<bool> drained{false};
+    std::thread drain([&] {
+      coordinator.Drain(absl::Seconds(drain_seconds));
+      drained = true;
+    });
+    const timespec poll = {0, 100 * 1000 * 1000};
+    while (!drained.load()) {
+      if (sigtimedwait(&signals, nullptr, &poll) > 0) {
+        spdlog::warn("second stop signal: ending the drain now");
+        coordinator.AbortDrain();
+      }
+    }
+    drain.join();
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  rtdiff::server::CoordinatorOptions options;
+  int64_t drain_seconds = 20;
+  std::string log_level = "info";
+  if (const int code = ParseFlags(argc, argv, &options, &drain_seconds, &log_level); code >= 0) {
+    return code;
+  }
   // Signals are taken by sigwait below; every thread started from here on inherits the mask.
   sigset_t signals;
   sigemptyset(&signals);
@@ -174,46 +242,8 @@ int main(int argc, char** argv) {
       rtdiff::server::Coordinator::Start(options);
   if (!coordinator.ok()) return Fail(kExitFailure, std::string(coordinator.status().message()));
   g_grpc_started.store(true);
-  const std::string host = rtdiff::ParseHostPort(options.listen, "--listen")->host;
-  std::printf("rtdiff-coordinator listening on %s:%d\n", host.c_str(), (*coordinator)->port());
-  if (!options.metrics_listen.empty()) {
-    const std::string metrics_host =
-        rtdiff::ParseHostPort(options.metrics_listen, "--metrics-listen")->host;
-    std::printf("metrics on %s:%d\n", metrics_host.c_str(), (*coordinator)->metrics_port());
-  }
-  if (!options.health_listen.empty()) {
-    const std::string health_host =
-        rtdiff::ParseHostPort(options.health_listen, "--health-listen")->host;
-    std::printf("health on %s:%d\n", health_host.c_str(), (*coordinator)->health_port());
-  }
-  if (options.auth_tokens.empty()) {
-    std::printf("no --auth-tokens: any client that reaches the port may synthesize\n");
-  }
-  if (!options.transport.tls()) {
-    std::printf("plaintext gRPC%s: no TLS, no worker identities\n",
-                options.transport.insecure ? " (--insecure)" : " on loopback");
-  }
-  std::fflush(stdout);
-
-  int signal_number = 0;
-  sigwait(&signals, &signal_number);
-  spdlog::info("received {}", signal_number == SIGINT ? "SIGINT" : "SIGTERM");
-  if (signal_number == SIGTERM && drain_seconds > 0) {
-    // Let running requests finish; a second signal ends the wait.
-    std::atomic<bool> drained{false};
-    std::thread drain([&] {
-      (*coordinator)->Drain(absl::Seconds(drain_seconds));
-      drained = true;
-    });
-    const timespec poll = {0, 100 * 1000 * 1000};
-    while (!drained.load()) {
-      if (sigtimedwait(&signals, nullptr, &poll) > 0) {
-        spdlog::warn("second stop signal: ending the drain now");
-        (*coordinator)->AbortDrain();
-      }
-    }
-    drain.join();
-  }
+  PrintListening(**coordinator, options);
+  WaitForStop(**coordinator, signals, drain_seconds);
   (*coordinator)->Shutdown(absl::Seconds(5));
   coordinator->reset();
   return 0;
