@@ -40,7 +40,10 @@ done
 case " $ENVS " in
   *" hopper "*)
     bash "$(dirname "$0")/locomotion_reverse.sh" "$BUILD_DIR" "$OUT/hopper-medium-replay.hdf5" \
-      "$OUT/reverse-hopper-mr" 10000 256 3 ;;
+      "$OUT/reverse-hopper-mr" 10000 256 3
+    # The bigger model (~35 min of training on one thread): masked short episodes only.
+    RTDIFF_REVERSE_MODES=mask bash "$(dirname "$0")/locomotion_reverse.sh" "$BUILD_DIR" \
+      "$OUT/hopper-medium-replay.hdf5" "$OUT/reverse-hopper-mr-w512" 30000 512 4 ;;
 esac
 
 # The table: final and best normalized score per env and algorithm, mean ± std over seeds.

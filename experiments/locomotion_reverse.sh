@@ -7,7 +7,8 @@
 #
 #   bash experiments/locomotion_reverse.sh BUILD DATA OUT [train_steps] [width] [depth]
 #
-# RTDIFF_REVERSE_TRANSITIONS (20000), RTDIFF_REVERSE_SAMPLING_STEPS (32), RTDIFF_REVERSE_HORIZON (32).
+# RTDIFF_REVERSE_TRANSITIONS (20000), RTDIFF_REVERSE_SAMPLING_STEPS (32), RTDIFF_REVERSE_HORIZON (32),
+# RTDIFF_REVERSE_MODES ("skip mask": the --short-episodes modes, one model each).
 set -euo pipefail
 BUILD_DIR="${1:?build dir}"
 DATA="${2:?dataset, e.g. hopper-medium-replay.hdf5}"
@@ -18,10 +19,11 @@ DEPTH="${6:-3}"
 TRANSITIONS="${RTDIFF_REVERSE_TRANSITIONS:-20000}"
 SAMPLING_STEPS="${RTDIFF_REVERSE_SAMPLING_STEPS:-32}"
 HORIZON="${RTDIFF_REVERSE_HORIZON:-32}"
+MODES="${RTDIFF_REVERSE_MODES:-skip mask}"
 RTDIFF="$(cd "$BUILD_DIR" && pwd)/bin/rtdiff"
 mkdir -p "$OUT"
 
-for mode in skip mask; do
+for mode in $MODES; do
   model="$OUT/repo/$mode/1"
   if [ ! -f "$model/manifest.json" ]; then
     "$RTDIFF" train --data "$DATA" --out "$model" --direction reverse --horizon "$HORIZON" \
@@ -35,13 +37,14 @@ for mode in skip mask; do
     tail -n 1 > "$OUT/$mode.json"
 done
 
-/usr/bin/python3 - "$OUT" <<'PY'
+# shellcheck disable=SC2086 # the modes are words
+/usr/bin/python3 - "$OUT" $MODES <<'PY'
 import json, sys
-out = sys.argv[1]
+out, modes = sys.argv[1], sys.argv[2:]
 print("| short episodes | mean kept length | In2In | In2Out | Out2In | Out2Out | model error median "
       "(real) | step length / real |")
 print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
-for mode in ("skip", "mask"):
+for mode in modes:
     j = json.load(open("%s/%s.json" % (out, mode)))
     t = j["transition_types"]
     def f(v, fmt="%.4f"):
