@@ -1,23 +1,19 @@
 #include "client/cli/bench_commands.h"
 
-#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
-#include <thread>
 #include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
-#include "absl/strings/str_join.h"
 #include "client/bench/agent_benchmark.h"
 #include "client/bench/dataset_read_benchmark.h"
 #include "client/bench/sampler_benchmark.h"
 #include "client/cli/bench_service_command.h"
 #include "client/cli/cli_support.h"
-#include "client/cli/python_plot.h"
 #include "common/base/status_macros.h"
 #include "common/runtime/compute_threads.h"
 

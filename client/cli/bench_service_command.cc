@@ -16,7 +16,6 @@
 #include "client/cli/cli_support.h"
 #include "client/cli/python_plot.h"
 #include "common/base/status_macros.h"
-#include "common/runtime/compute_threads.h"
 
 namespace rtdiff::cli {
 namespace {

@@ -6,7 +6,6 @@
 
 #include <algorithm>
 #include <cerrno>
-#include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <exception>
@@ -22,7 +21,6 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "absl/strings/str_join.h"
 #include "common/base/status_macros.h"
 #include "common/data/hdf5_support.h"
 
@@ -30,9 +28,6 @@ namespace rtdiff {
 namespace {
 
 namespace fs = std::filesystem;
-using hdf5::CheckWritableDirectory;
-using hdf5::FsyncPath;
-using hdf5::H5pyBoolType;
 using hdf5::Hdf5Detail;
 using hdf5::Hdf5Mutex;
 using hdf5::ScopedSilenceHdf5;

@@ -12,16 +12,12 @@
 #include <filesystem>
 #include <limits>
 #include <mutex>
-#include <new>
-#include <optional>
 #include <string>
 #include <system_error>
 #include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
-#include "absl/strings/str_format.h"
-#include "absl/strings/str_join.h"
 #include "common/base/status_macros.h"
 #include "common/data/d4rl_hdf5.h"
 #include "common/data/hdf5_support.h"

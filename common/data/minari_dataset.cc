@@ -1,13 +1,11 @@
 #include "common/data/minari_dataset.h"
 
 #include <H5Cpp.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
-#include <exception>
 #include <filesystem>
 #include <mutex>
 #include <new>
@@ -21,9 +19,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
-#include "common/base/durable_file.h"
 #include "common/base/status_macros.h"
 #include "common/data/hdf5_support.h"
 #include "common/data/minari_layout.h"

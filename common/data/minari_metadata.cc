@@ -1,16 +1,12 @@
 #include "common/data/minari_metadata.h"
 
 #include <H5Cpp.h>
-#include <unistd.h>
 
 #include <algorithm>
-#include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <exception>
 #include <filesystem>
-#include <mutex>
-#include <new>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
@@ -20,9 +16,7 @@
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
-#include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
-#include "absl/strings/str_split.h"
 #include "common/base/durable_file.h"
 #include "common/base/status_macros.h"
 #include "common/data/hdf5_support.h"
@@ -32,7 +26,6 @@
 namespace rtdiff::minari {
 
 namespace fs = std::filesystem;
-using hdf5::Hdf5Detail;
 using hdf5::ScopedSilenceHdf5;
 using Json = nlohmann::ordered_json;
 
